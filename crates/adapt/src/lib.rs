@@ -1,0 +1,2 @@
+//! softctl-adapt.
+#![cfg_attr(not(feature = "std"), no_std)]

@@ -1,0 +1,1 @@
+//! The softctl scenario runner.

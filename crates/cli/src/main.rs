@@ -1,0 +1,2 @@
+//! The `softctl` binary.
+fn main() {}

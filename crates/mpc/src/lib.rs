@@ -1,0 +1,2 @@
+//! softctl-mpc.
+#![cfg_attr(not(feature = "std"), no_std)]
