@@ -1,2 +1,7 @@
-//! softctl-adapt.
+#![doc = include_str!("../README.md")]
 #![cfg_attr(not(feature = "std"), no_std)]
+
+pub mod error;
+pub mod pid;
+
+pub use error::{AdaptError, StepStatus};
