@@ -51,10 +51,12 @@ pub fn expm_and_integral<const N: usize>(
         .fold(0.0, f64::max)
         * h.abs();
     let mut squarings = 0u32;
-    while norm / f64::powi(2.0, squarings as i32) > 0.5 && squarings < 1000 {
+    let mut scale = 1.0;
+    while norm * scale > 0.5 && squarings < 1000 {
         squarings += 1;
+        scale *= 0.5;
     }
-    let tau = h / f64::powi(2.0, squarings as i32);
+    let tau = h * scale;
     let at = a * tau;
     // E = Σ (Aτ)^k / k!,  F = τ Σ (Aτ)^k / (k+1)!
     let mut term = SMatrix::<f64, N, N>::identity(); // (Aτ)^k / k!

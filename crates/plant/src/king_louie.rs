@@ -1,1 +1,591 @@
-//! TODO
+//! King Louie: paper A's 4-DoF inflatable arm.
+//!
+//! A serial chain of four revolute joints ([`crate::rigid_body`]), each driven by an
+//! antagonistic pair of chambers ([`crate::joint`]), with a point payload at the end
+//! effector that can be attached and removed during a run.
+//!
+//! State (paper A Eq 2, in blocks) `x = [q̇₁…q̇₄, q₁…q₄, p⁺₁…p⁺₄, p⁻₁…p⁻₄]`, input
+//! (Eq 3) `u = [p⁺_des,1…4, p⁻_des,1…4]` in Pa gauge, output `y = q`.
+//!
+//! ```text
+//! M(q) q̈ + (C(q, q̇) + K_d) q̇ + K_p q + g(q) = K_γ⁺ p⁺ − K_γ⁻ p⁻ + τ_stop     (Eq 1, 4)
+//! ṗ± = −α± p± + β± clip(p±_des)                                               (Eq 4, 5)
+//! ```
+//!
+//! `g(q) = ∂V/∂q` holds the arm against gravity, so the paper's gravity term in
+//! `ẋ = A(x) x + B u + M⁻¹G` (Eq 1) is `M⁻¹G = −M⁻¹ g(q)` in the q̈ rows.
+//!
+//! ## Geometry (assumed: link data are not public)
+//! Joint 1 turns about the vertical; joints 2–4 turn about parallel horizontal axes,
+//! so gravity loads the three controlled joints. At `q = 0` the arm points straight
+//! out horizontally (the pose of largest gravity load); positive `q₂…q₄` lift it.
+//!
+//! | link | mass kg | length m | shape (inertia) | source |
+//! |---|---|---|---|---|
+//! | 1 shoulder | 0.30 | 0.10 (vertical) | cylinder r = 0.06 | assumed |
+//! | 2 upper arm | 0.90 | 0.30 | cylinder r = 0.06 | assumed |
+//! | 3 forearm | 0.70 | 0.25 | cylinder r = 0.05 | assumed |
+//! | 4 wrist + gripper | 0.40 | 0.15 | cylinder r = 0.04 | assumed |
+//!
+//! Total 2.3 kg and a 0.70 m reach from the shoulder, matching the paper's "each arm
+//! weighs about five pounds" and REFERENCE.md's plausible reach of 0.6–0.8 m. Joint
+//! stiffness, damping, torque constants and pressure loops are the public values
+//! (REFERENCE.md); chamber range 0–20 psig (paper); joint range ±120° (public).
+
+use crate::dynamics::{Measured, Plant};
+use crate::joint::AntagonisticJoint;
+use crate::linearize::ContinuousAffine;
+use crate::rigid_body::{axis_angle, JointFrame, LinkInertia, SerialChain};
+use crate::units::{deg_to_rad, STANDARD_GRAVITY};
+use crate::urdf::{write_urdf, LinkVisual};
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+
+/// Number of joints.
+pub const JOINTS: usize = 4;
+/// Number of states, `4 · JOINTS`.
+pub const STATES: usize = 16;
+/// Number of inputs, `2 · JOINTS`.
+pub const INPUTS: usize = 8;
+
+/// King Louie's parameters.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct KingLouieParams {
+    /// The rigid arm without payload.
+    pub chain: SerialChain<JOINTS>,
+    /// The four joints' chambers, stiffness and damping.
+    pub joints: [AntagonisticJoint; JOINTS],
+    /// Where a payload sits, in link 4's frame (the gripper at the link's end), m.
+    pub end_effector: Vector3<f64>,
+    /// Joint ranges ±limit, rad (public: 120°).
+    pub limit: f64,
+    /// End-stop stiffness beyond the range, N·m/rad (assumed).
+    pub stop_stiffness: f64,
+    /// End-stop damping beyond the range, N·m·s/rad (assumed).
+    pub stop_damping: f64,
+}
+
+/// Link lengths of links 2–4 (upper arm, forearm, wrist), m (assumed, see module docs).
+pub const LINK_LENGTHS: [f64; 3] = [0.30, 0.25, 0.15];
+
+impl Default for KingLouieParams {
+    fn default() -> Self {
+        let [l2, l3, l4] = LINK_LENGTHS;
+        let z = Vector3::z();
+        let shoulder = JointFrame {
+            origin: Vector3::zeros(),
+            rotation: Matrix3::identity(),
+            axis: z,
+        };
+        // Joint 2's axis is horizontal: rotate the frame +90° about x (URDF rpy π/2 0 0).
+        let pitch = JointFrame {
+            origin: Vector3::new(0.0, 0.0, 0.10),
+            rotation: axis_angle(&Vector3::x(), core::f64::consts::FRAC_PI_2),
+            axis: z,
+        };
+        let along = |l: f64| JointFrame {
+            origin: Vector3::new(l, 0.0, 0.0),
+            rotation: Matrix3::identity(),
+            axis: z,
+        };
+        // Link 1 is a vertical cylinder; its axial inertia is about z.
+        let (m1, r1, h1) = (0.30, 0.06, 0.10);
+        let link1 = LinkInertia {
+            mass: m1,
+            com: Vector3::new(0.0, 0.0, h1 / 2.0),
+            inertia: Matrix3::from_diagonal(&Vector3::new(
+                m1 * (3.0 * r1 * r1 + h1 * h1) / 12.0,
+                m1 * (3.0 * r1 * r1 + h1 * h1) / 12.0,
+                0.5 * m1 * r1 * r1,
+            )),
+        };
+        let cyl = |m: f64, r: f64, l: f64| {
+            LinkInertia::cylinder_x(m, r, l, Vector3::new(l / 2.0, 0.0, 0.0))
+        };
+        KingLouieParams {
+            chain: SerialChain {
+                joints: [shoulder, pitch, along(l2), along(l3)],
+                links: [
+                    link1,
+                    cyl(0.90, 0.06, l2),
+                    cyl(0.70, 0.05, l3),
+                    cyl(0.40, 0.04, l4),
+                ],
+                gravity: Vector3::new(0.0, 0.0, -STANDARD_GRAVITY),
+            },
+            joints: [
+                AntagonisticJoint::king_louie(0),
+                AntagonisticJoint::king_louie(1),
+                AntagonisticJoint::king_louie(2),
+                AntagonisticJoint::king_louie(3),
+            ],
+            end_effector: Vector3::new(l4, 0.0, 0.0),
+            limit: deg_to_rad(120.0),
+            stop_stiffness: 200.0,
+            stop_damping: 5.0,
+        }
+    }
+}
+
+/// The King Louie arm plant.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct KingLouie {
+    params: KingLouieParams,
+    payload: f64,
+    /// `params.chain` with the payload merged into link 4.
+    loaded: SerialChain<JOINTS>,
+}
+
+impl Default for KingLouie {
+    fn default() -> Self {
+        KingLouie::new(KingLouieParams::default())
+    }
+}
+
+/// Splits a state into `(q̇, q, p⁺, p⁻)`.
+pub fn split_state(x: &SVector<f64, STATES>) -> [SVector<f64, JOINTS>; 4] {
+    let block = |k: usize| SVector::<f64, JOINTS>::from_fn(|i, _| x[k * JOINTS + i]);
+    [block(0), block(1), block(2), block(3)]
+}
+
+impl KingLouie {
+    /// An arm with no payload.
+    pub fn new(params: KingLouieParams) -> Self {
+        KingLouie {
+            params,
+            payload: 0.0,
+            loaded: params.chain,
+        }
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &KingLouieParams {
+        &self.params
+    }
+
+    /// The payload now in the gripper, kg.
+    pub fn payload(&self) -> f64 {
+        self.payload
+    }
+
+    /// Attaches a point payload of `mass` kg at the end effector (0 removes it).
+    /// Negative or non-finite masses are treated as 0.
+    pub fn set_payload(&mut self, mass: f64) {
+        let mass = if mass.is_finite() && mass > 0.0 {
+            mass
+        } else {
+            0.0
+        };
+        self.payload = mass;
+        self.loaded = self.params.chain;
+        self.loaded.links[JOINTS - 1] =
+            self.params.chain.links[JOINTS - 1].with_point_mass(mass, &self.params.end_effector);
+    }
+
+    /// The rigid chain including the payload.
+    pub fn chain(&self) -> &SerialChain<JOINTS> {
+        &self.loaded
+    }
+
+    /// End-effector position in the base frame, m.
+    pub fn end_effector_position(&self, q: &SVector<f64, JOINTS>) -> Vector3<f64> {
+        self.loaded
+            .point_position(q, JOINTS - 1, &self.params.end_effector)
+    }
+
+    fn stop_torques(
+        &self,
+        q: &SVector<f64, JOINTS>,
+        qd: &SVector<f64, JOINTS>,
+    ) -> SVector<f64, JOINTS> {
+        let p = &self.params;
+        SVector::from_fn(|i, _| {
+            let over = if q[i] > p.limit {
+                q[i] - p.limit
+            } else if q[i] < -p.limit {
+                q[i] + p.limit
+            } else {
+                return 0.0;
+            };
+            -p.stop_stiffness * over - p.stop_damping * qd[i]
+        })
+    }
+
+    /// Joint torques from the chambers, stiffness, damping and end stops.
+    fn actuation(&self, x: &SVector<f64, STATES>) -> SVector<f64, JOINTS> {
+        let [qd, q, pp, pm] = split_state(x);
+        let stops = self.stop_torques(&q, &qd);
+        SVector::from_fn(|i, _| {
+            let j = &self.params.joints[i];
+            j.chamber_torque(pp[i], pm[i]) + j.passive_torque(q[i], qd[i]) + stops[i]
+        })
+    }
+
+    /// Paper A's Eq 1 form at state `x`: `ẋ = A(x) x + B u + d` with A's block rows
+    /// `[−M⁻¹(C + K_d), −M⁻¹K_p, M⁻¹K_γ⁺, −M⁻¹K_γ⁻]`, `[I 0 0 0]`, `[0 0 K_α⁺ 0]`,
+    /// `[0 0 0 K_α⁻]` (Eq 4), B of Eq 5, and `d = [−M⁻¹ g(q); 0; 0; 0]` (the paper's
+    /// `M⁻¹G`). `C` is the Christoffel-symbol matrix, so `A(x) x + B u + d` equals the
+    /// truth model's derivative inside the joint range and the pressure limits.
+    pub fn paper_form(&self, x: &SVector<f64, STATES>) -> ContinuousAffine<STATES, INPUTS> {
+        let [qd, q, _, _] = split_state(x);
+        let chain = &self.loaded;
+        let m = chain.mass_matrix(&q);
+        let minv = m
+            .cholesky()
+            .map(|c| c.inverse())
+            .unwrap_or_else(SMatrix::identity);
+        let c = chain.coriolis_matrix(&q, &qd);
+        let g = chain.gravity(&q);
+        let n = JOINTS;
+        let diag = |f: &dyn Fn(&AntagonisticJoint) -> f64| {
+            SMatrix::<f64, JOINTS, JOINTS>::from_fn(|i, k| {
+                if i == k {
+                    f(&self.params.joints[i])
+                } else {
+                    0.0
+                }
+            })
+        };
+        let kd = diag(&|j| j.damping);
+        let kp = diag(&|j| j.stiffness);
+        let gp = diag(&|j| j.gamma_plus());
+        let gm = diag(&|j| j.gamma_minus());
+        let mut a = SMatrix::<f64, STATES, STATES>::zeros();
+        a.fixed_view_mut::<JOINTS, JOINTS>(0, 0)
+            .copy_from(&(-minv * (c + kd)));
+        a.fixed_view_mut::<JOINTS, JOINTS>(0, n)
+            .copy_from(&(-minv * kp));
+        a.fixed_view_mut::<JOINTS, JOINTS>(0, 2 * n)
+            .copy_from(&(minv * gp));
+        a.fixed_view_mut::<JOINTS, JOINTS>(0, 3 * n)
+            .copy_from(&(-minv * gm));
+        let mut b = SMatrix::<f64, STATES, INPUTS>::zeros();
+        for i in 0..n {
+            let j = &self.params.joints[i];
+            a[(n + i, i)] = 1.0;
+            a[(2 * n + i, 2 * n + i)] = -j.alpha_plus;
+            a[(3 * n + i, 3 * n + i)] = -j.alpha_minus;
+            b[(2 * n + i, i)] = j.beta_plus;
+            b[(3 * n + i, n + i)] = j.beta_minus;
+        }
+        let mut d = SVector::<f64, STATES>::zeros();
+        d.fixed_rows_mut::<JOINTS>(0).copy_from(&(-minv * g));
+        ContinuousAffine { a, b, d }
+    }
+}
+
+impl KingLouie {
+    /// Writes the arm (with the current payload merged into link 4) as URDF text.
+    pub fn write_urdf<W: core::fmt::Write>(&self, out: &mut W) -> core::fmt::Result {
+        let [l2, l3, l4] = LINK_LENGTHS;
+        let visual = |length: f64, radius: f64, along_z: bool| LinkVisual {
+            length,
+            radius,
+            along_z,
+        };
+        let visuals = [
+            visual(0.10, 0.06, true),
+            visual(l2, 0.06, false),
+            visual(l3, 0.05, false),
+            visual(l4, 0.04, false),
+        ];
+        // Effort: the + chamber's torque at full pressure.
+        let effort = self.params.joints[0].chamber_torque(self.params.joints[0].p_max, 0.0);
+        let ee = self.params.end_effector;
+        write_urdf(
+            out,
+            "king_louie",
+            &self.loaded,
+            &visuals,
+            self.params.limit,
+            effort,
+            Some([ee.x, ee.y, ee.z]),
+        )
+    }
+}
+
+impl Plant<STATES, INPUTS> for KingLouie {
+    fn derivative(
+        &self,
+        _t: f64,
+        x: &SVector<f64, STATES>,
+        u: &SVector<f64, INPUTS>,
+    ) -> SVector<f64, STATES> {
+        let [qd, q, pp, pm] = split_state(x);
+        let tau = self.actuation(x);
+        let qdd = self
+            .loaded
+            .forward_dynamics(&q, &qd, &tau)
+            .unwrap_or_else(SVector::zeros);
+        let mut dx = SVector::<f64, STATES>::zeros();
+        for i in 0..JOINTS {
+            let (dpp, dpm) =
+                self.params.joints[i].pressure_rates((pp[i], pm[i]), (u[i], u[JOINTS + i]));
+            dx[i] = qdd[i];
+            dx[JOINTS + i] = qd[i];
+            dx[2 * JOINTS + i] = dpp;
+            dx[3 * JOINTS + i] = dpm;
+        }
+        dx
+    }
+
+    fn saturate(&self, u: &SVector<f64, INPUTS>) -> SVector<f64, INPUTS> {
+        SVector::from_fn(|k, _| self.params.joints[k % JOINTS].clip_pressure(u[k]))
+    }
+}
+
+impl Measured<STATES, JOINTS> for KingLouie {
+    fn measure(&self, x: &SVector<f64, STATES>) -> SVector<f64, JOINTS> {
+        split_state(x)[1]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::noise::Rng;
+    use crate::units::{KG_PER_LB, PA_PER_PSI};
+    use crate::{rk4_step, Plant};
+
+    fn random_q(rng: &mut Rng) -> SVector<f64, JOINTS> {
+        SVector::from_fn(|_, _| rng.uniform_in(-2.0, 2.0))
+    }
+
+    /// The rigid arm alone, unactuated and undamped: q̈ = M⁻¹(−C q̇ − g).
+    struct BareArm(SerialChain<JOINTS>);
+    impl Plant<8, 1> for BareArm {
+        fn derivative(
+            &self,
+            _t: f64,
+            x: &SVector<f64, 8>,
+            _u: &SVector<f64, 1>,
+        ) -> SVector<f64, 8> {
+            let qd = x.fixed_rows::<4>(0).into_owned();
+            let q = x.fixed_rows::<4>(4).into_owned();
+            let qdd = self.0.forward_dynamics(&q, &qd, &SVector::zeros()).unwrap();
+            let mut dx = SVector::<f64, 8>::zeros();
+            dx.fixed_rows_mut::<4>(0).copy_from(&qdd);
+            dx.fixed_rows_mut::<4>(4).copy_from(&qd);
+            dx
+        }
+    }
+
+    #[test]
+    fn mass_matrix_is_symmetric_positive_definite_and_crba_equals_rnea() {
+        let arm = KingLouie::default();
+        let chain = arm.chain();
+        let mut rng = Rng::new(1);
+        for _ in 0..50 {
+            let q = random_q(&mut rng);
+            let m = chain.mass_matrix(&q);
+            assert!((m - m.transpose()).abs().max() < 1e-14);
+            assert!(m.symmetric_eigenvalues().min() > 1e-4);
+            for j in 0..JOINTS {
+                let mut e = SVector::<f64, JOINTS>::zeros();
+                e[j] = 1.0;
+                let col = chain.inverse_dynamics(&q, &SVector::zeros(), &e, false);
+                assert!((col - m.column(j)).abs().max() < 1e-12, "column {j}");
+            }
+        }
+    }
+
+    #[test]
+    fn mass_matrix_matches_the_jacobian_energy_sum() {
+        // M = Σ m Jᵥᵀ Jᵥ + J_ωᵀ R I Rᵀ J_ω, a third route to M.
+        let arm = KingLouie::default();
+        let chain = arm.chain();
+        let q = SVector::from([0.3, -0.7, 1.1, 0.4]);
+        let poses = chain.poses(&q);
+        let mut m = SMatrix::<f64, 4, 4>::zeros();
+        for i in 0..JOINTS {
+            let l = &chain.links[i];
+            let jv = chain.point_jacobian(&q, i, &l.com);
+            let mut jw = SMatrix::<f64, 3, 4>::zeros();
+            for j in 0..=i {
+                jw.set_column(j, &(poses.rotation[j] * chain.joints[j].axis));
+            }
+            let r = poses.rotation[i];
+            m += jv.transpose() * jv * l.mass + jw.transpose() * r * l.inertia * r.transpose() * jw;
+        }
+        assert!((m - chain.mass_matrix(&q)).abs().max() < 1e-12);
+    }
+
+    #[test]
+    fn mdot_minus_two_c_is_skew_and_c_qdot_matches_rnea() {
+        let arm = KingLouie::default();
+        let chain = arm.chain();
+        let mut rng = Rng::new(2);
+        for _ in 0..20 {
+            let q = random_q(&mut rng);
+            let qd = random_q(&mut rng);
+            let c = chain.coriolis_matrix(&q, &qd);
+            let h = 1e-6;
+            let mdot =
+                (chain.mass_matrix(&(q + qd * h)) - chain.mass_matrix(&(q - qd * h))) / (2.0 * h);
+            let n = mdot - c * 2.0;
+            let scale = mdot.abs().max().max(1e-3);
+            assert!(
+                (n + n.transpose()).abs().max() < 1e-7 * scale,
+                "Ṁ − 2C not skew"
+            );
+            let rnea = chain.coriolis_torque(&q, &qd);
+            assert!((c * qd - rnea).abs().max() < 1e-7 * rnea.abs().max().max(1e-3));
+        }
+    }
+
+    #[test]
+    fn gravity_is_the_gradient_of_potential_energy() {
+        let arm = KingLouie::default();
+        let chain = arm.chain();
+        let mut rng = Rng::new(3);
+        for _ in 0..20 {
+            let q = random_q(&mut rng);
+            let g = chain.gravity(&q);
+            let h = 1e-6;
+            for i in 0..JOINTS {
+                let (mut qp, mut qm) = (q, q);
+                qp[i] += h;
+                qm[i] -= h;
+                let fd = (chain.potential_energy(&qp) - chain.potential_energy(&qm)) / (2.0 * h);
+                assert!((fd - g[i]).abs() < 1e-7, "joint {i}: {fd} vs {}", g[i]);
+            }
+        }
+        // Joint 1 turns about the vertical: gravity never loads it. Joints 2–4 are
+        // loaded in the horizontal pose.
+        let g0 = chain.gravity(&SVector::zeros());
+        assert!(g0[0].abs() < 1e-12);
+        assert!(g0[1] > 5.0 && g0[2] > 2.0 && g0[3] > 0.1, "{g0:?}");
+    }
+
+    #[test]
+    fn unactuated_undamped_arm_keeps_its_energy_under_rk4() {
+        let arm = BareArm(*KingLouie::default().chain());
+        let mut x = SVector::<f64, 8>::zeros();
+        x.fixed_rows_mut::<4>(0)
+            .copy_from(&SVector::from([1.0, -0.5, 0.8, 1.5]));
+        x.fixed_rows_mut::<4>(4)
+            .copy_from(&SVector::from([0.0, 0.3, -0.4, 0.2]));
+        let energy = |x: &SVector<f64, 8>| {
+            let qd = x.fixed_rows::<4>(0).into_owned();
+            let q = x.fixed_rows::<4>(4).into_owned();
+            arm.0.kinetic_energy(&q, &qd) + arm.0.potential_energy(&q)
+        };
+        let e0 = energy(&x);
+        let h = 1e-3;
+        let mut worst: f64 = 0.0;
+        for k in 0..10_000 {
+            x = rk4_step(&arm, k as f64 * h, &x, &SVector::zeros(), h);
+            worst = worst.max((energy(&x) - e0).abs());
+        }
+        // The arm swings through its whole range (a chaotic triple pendulum) with about
+        // 4 J of energy; RK4's local error O(h⁵) keeps it within 2e-5 J (5 ppm) over
+        // 10 s at h = 1 ms (measured: 4.5e-6 J).
+        assert!(e0.abs() > 1.0);
+        assert!(worst < 2e-5, "energy drifted by {worst} J");
+    }
+
+    #[test]
+    fn a_payload_changes_m_and_g_as_the_point_mass_predicts() {
+        let mut arm = KingLouie::default();
+        let mut rng = Rng::new(4);
+        let m = 3.0 * KG_PER_LB;
+        for _ in 0..20 {
+            let q = random_q(&mut rng);
+            arm.set_payload(0.0);
+            let (m0, g0) = (arm.chain().mass_matrix(&q), arm.chain().gravity(&q));
+            arm.set_payload(m);
+            let (m1, g1) = (arm.chain().mass_matrix(&q), arm.chain().gravity(&q));
+            let jp = arm
+                .chain()
+                .point_jacobian(&q, 3, &arm.params().end_effector);
+            let gravity = arm.chain().gravity;
+            assert!((m1 - m0 - jp.transpose() * jp * m).abs().max() < 1e-12);
+            assert!((g1 - g0 + jp.transpose() * gravity * m).abs().max() < 1e-12);
+        }
+        arm.set_payload(0.0);
+        assert_eq!(*arm.chain(), arm.params().chain);
+    }
+
+    #[test]
+    fn paper_form_equals_the_truth_model() {
+        let mut arm = KingLouie::default();
+        arm.set_payload(1.0);
+        let mut rng = Rng::new(5);
+        for _ in 0..10 {
+            let x = SVector::<f64, STATES>::from_fn(|k, _| match k / JOINTS {
+                0 => rng.uniform_in(-1.0, 1.0),
+                1 => rng.uniform_in(-1.5, 1.5),
+                _ => rng.uniform_in(0.0, 20.0) * PA_PER_PSI,
+            });
+            let u = SVector::<f64, INPUTS>::from_fn(|_, _| rng.uniform_in(0.0, 20.0) * PA_PER_PSI);
+            let f = arm.derivative(0.0, &x, &u);
+            let pf = arm.paper_form(&x).eval(&x, &u);
+            assert!((f - pf).abs().max() < 1e-6, "{}", (f - pf).abs().max());
+        }
+    }
+
+    #[test]
+    fn gravity_sags_the_unpressurised_arm_and_pressure_lifts_it() {
+        let arm = KingLouie::default();
+        let mut x = SVector::<f64, STATES>::zeros();
+        let u0 = SVector::<f64, INPUTS>::zeros();
+        for k in 0..5000 {
+            x = rk4_step(&arm, k as f64 * 1e-3, &x, &u0, 1e-3);
+        }
+        let sag = split_state(&x)[1];
+        assert!(sag[1] < -0.2 && sag[2] < 0.0, "{sag:?}");
+        let mut u = u0;
+        u[1] = 15.0 * PA_PER_PSI; // joint 2, + chamber
+        let mut y = x;
+        for k in 0..5000 {
+            y = rk4_step(&arm, k as f64 * 1e-3, &y, &u, 1e-3);
+        }
+        assert!(split_state(&y)[1][1] > sag[1] + 0.2);
+    }
+
+    /// Reads `name="…"` attribute values as numbers.
+    fn attr(line: &str, name: &str) -> Vec<f64> {
+        let key = format!("{name}=\"");
+        let start = line.find(&key).unwrap() + key.len();
+        let end = start + line[start..].find('"').unwrap();
+        line[start..end]
+            .split_whitespace()
+            .map(|v| v.parse().unwrap())
+            .collect()
+    }
+
+    #[test]
+    fn urdf_round_trips_the_kinematics_and_masses() {
+        let mut arm = KingLouie::default();
+        arm.set_payload(0.5);
+        let mut text = String::new();
+        arm.write_urdf(&mut text).unwrap();
+        assert_eq!(text.matches("type=\"revolute\"").count(), 4);
+        // Rebuild the chain's kinematics from the joint origins, rpy and axes alone.
+        let lines: Vec<&str> = text.lines().collect();
+        let mut frames = Vec::new();
+        let mut masses = Vec::new();
+        for (k, line) in lines.iter().enumerate() {
+            if line.contains("<mass ") {
+                masses.push(attr(line, "value")[0]);
+            }
+            if line.contains("type=\"revolute\"") {
+                let origin = lines[k + 3];
+                let axis = lines[k + 4];
+                frames.push((attr(origin, "xyz"), attr(origin, "rpy"), attr(axis, "xyz")));
+            }
+        }
+        let total: f64 = masses.iter().sum();
+        assert!((total - (2.3 + 0.5)).abs() < 1e-12);
+        let q = SVector::from([0.4, -0.3, 0.9, -1.2]);
+        let (mut r, mut p) = (Matrix3::identity(), Vector3::zeros());
+        for (i, (xyz, rpy, axis)) in frames.iter().enumerate() {
+            let rot = axis_angle(&Vector3::z(), rpy[2])
+                * axis_angle(&Vector3::y(), rpy[1])
+                * axis_angle(&Vector3::x(), rpy[0]);
+            p += r * Vector3::new(xyz[0], xyz[1], xyz[2]);
+            r = r * rot * axis_angle(&Vector3::new(axis[0], axis[1], axis[2]), q[i]);
+        }
+        let ee = p + r * arm.params().end_effector;
+        assert!((ee - arm.end_effector_position(&q)).norm() < 1e-12);
+    }
+}

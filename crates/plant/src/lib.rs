@@ -32,6 +32,7 @@ pub mod pam_linear;
 pub mod rigid_body;
 pub mod rk4;
 pub mod units;
+pub mod urdf;
 
 pub use discretize::{zoh, DiscreteAffine};
 pub use dynamics::{Measured, Plant};

@@ -1,1 +1,317 @@
-//! TODO
+//! Rigid-body dynamics of a serial chain of `N` revolute joints.
+//!
+//! The chain is described by, for each joint `i`, a fixed placement of its frame in the
+//! previous link's frame (translation and rotation), the joint's rotation axis in its
+//! own frame, and the rigid body that moves with it (mass, centre of mass and inertia
+//! tensor about the centre of mass, in the link frame). With this data:
+//!
+//! - [`SerialChain::inverse_dynamics`] is the recursive Newton–Euler algorithm (RNEA;
+//!   Luh, Walker & Paul 1980, as in Siciliano et al., *Robotics*, §7.5):
+//!   `τ = M(q) q̈ + C(q, q̇) q̇ + g(q)`.
+//! - [`SerialChain::mass_matrix`] is the composite-rigid-body algorithm (CRBA; Walker &
+//!   Orin 1982), an independent route to `M(q)`.
+//! - [`SerialChain::gravity`] is `g(q) = ∂V/∂q`, the torque that holds the chain still,
+//!   and [`SerialChain::coriolis_matrix`] is the Christoffel-symbol `C(q, q̇)` for which
+//!   `Ṁ − 2C` is skew-symmetric.
+//!
+//! Sizes are const generics and nothing allocates.
+
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+
+/// Where a joint sits on its parent link and how it turns.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointFrame {
+    /// Origin of the joint frame in the parent link's frame, m.
+    pub origin: Vector3<f64>,
+    /// Orientation of the joint frame in the parent link's frame (at q = 0).
+    pub rotation: Matrix3<f64>,
+    /// Unit rotation axis in the joint's own frame.
+    pub axis: Vector3<f64>,
+}
+
+/// The rigid body carried by a joint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LinkInertia {
+    /// Mass, kg.
+    pub mass: f64,
+    /// Centre of mass in the link frame, m.
+    pub com: Vector3<f64>,
+    /// Inertia tensor about the centre of mass, in the link frame, kg·m².
+    pub inertia: Matrix3<f64>,
+}
+
+impl LinkInertia {
+    /// A solid cylinder of `mass`, `radius` and `length` along the link's x axis, with
+    /// its centre of mass at `com`.
+    pub fn cylinder_x(mass: f64, radius: f64, length: f64, com: Vector3<f64>) -> Self {
+        let axial = 0.5 * mass * radius * radius;
+        let transverse = mass * (3.0 * radius * radius + length * length) / 12.0;
+        LinkInertia {
+            mass,
+            com,
+            inertia: Matrix3::from_diagonal(&Vector3::new(axial, transverse, transverse)),
+        }
+    }
+
+    /// This body with a point mass `m` rigidly added at `point` (link frame): the
+    /// combined centre of mass and, by the parallel-axis theorem, the combined inertia
+    /// about it.
+    pub fn with_point_mass(&self, m: f64, point: &Vector3<f64>) -> Self {
+        let total = self.mass + m;
+        if total <= 0.0 {
+            return *self;
+        }
+        let com = (self.com * self.mass + point * m) / total;
+        let shift = |r: Vector3<f64>| Matrix3::identity() * r.dot(&r) - r * r.transpose();
+        let inertia = self.inertia + shift(self.com - com) * self.mass + shift(point - com) * m;
+        LinkInertia {
+            mass: total,
+            com,
+            inertia,
+        }
+    }
+}
+
+/// Rotation by `angle` about the unit `axis` (Rodrigues).
+pub fn axis_angle(axis: &Vector3<f64>, angle: f64) -> Matrix3<f64> {
+    let (s, c) = (libm::sin(angle), libm::cos(angle));
+    let k = axis.cross_matrix();
+    Matrix3::identity() + k * s + k * k * (1.0 - c)
+}
+
+/// A serial chain of `N` revolute joints in a uniform gravity field.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SerialChain<const N: usize> {
+    /// Joint placements, base to tip.
+    pub joints: [JointFrame; N],
+    /// Link bodies, base to tip.
+    pub links: [LinkInertia; N],
+    /// Gravity in the base frame, m/s² (e.g. `(0, 0, −9.81)`).
+    pub gravity: Vector3<f64>,
+}
+
+/// World (base-frame) pose of every link frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ChainPoses<const N: usize> {
+    /// Orientation of link `i` in the base frame.
+    pub rotation: [Matrix3<f64>; N],
+    /// Origin of link `i` in the base frame, m.
+    pub origin: [Vector3<f64>; N],
+}
+
+impl<const N: usize> SerialChain<N> {
+    /// Orientation of link `i` relative to link `i − 1`.
+    fn local_rotation(&self, i: usize, q: f64) -> Matrix3<f64> {
+        self.joints[i].rotation * axis_angle(&self.joints[i].axis, q)
+    }
+
+    /// Forward kinematics: the base-frame pose of every link.
+    pub fn poses(&self, q: &SVector<f64, N>) -> ChainPoses<N> {
+        let mut rotation = [Matrix3::identity(); N];
+        let mut origin = [Vector3::zeros(); N];
+        let (mut r, mut p) = (Matrix3::identity(), Vector3::zeros());
+        for i in 0..N {
+            p += r * self.joints[i].origin;
+            r *= self.local_rotation(i, q[i]);
+            rotation[i] = r;
+            origin[i] = p;
+        }
+        ChainPoses { rotation, origin }
+    }
+
+    /// Base-frame position of `point` given in link `i`'s frame.
+    pub fn point_position(
+        &self,
+        q: &SVector<f64, N>,
+        i: usize,
+        point: &Vector3<f64>,
+    ) -> Vector3<f64> {
+        let poses = self.poses(q);
+        poses.origin[i] + poses.rotation[i] * point
+    }
+
+    /// Translational Jacobian (base frame, 3×N) of `point` fixed in link `i`'s frame,
+    /// from the geometric rule `J_j = z_j × (p − o_j)` for every joint `j ≤ i`.
+    pub fn point_jacobian(
+        &self,
+        q: &SVector<f64, N>,
+        i: usize,
+        point: &Vector3<f64>,
+    ) -> SMatrix<f64, 3, N> {
+        let poses = self.poses(q);
+        let p = poses.origin[i] + poses.rotation[i] * point;
+        let mut jac = SMatrix::<f64, 3, N>::zeros();
+        for j in 0..=i {
+            let z = poses.rotation[j] * self.joints[j].axis;
+            jac.set_column(j, &z.cross(&(p - poses.origin[j])));
+        }
+        jac
+    }
+
+    /// Potential energy `V(q) = −Σ mᵢ gᵀ cᵢ(q)`, J (zero at the base origin).
+    pub fn potential_energy(&self, q: &SVector<f64, N>) -> f64 {
+        let poses = self.poses(q);
+        (0..N)
+            .map(|i| {
+                let c = poses.origin[i] + poses.rotation[i] * self.links[i].com;
+                -self.links[i].mass * self.gravity.dot(&c)
+            })
+            .sum()
+    }
+
+    /// Kinetic energy `½ q̇ᵀ M(q) q̇`, J.
+    pub fn kinetic_energy(&self, q: &SVector<f64, N>, qd: &SVector<f64, N>) -> f64 {
+        0.5 * qd.dot(&(self.mass_matrix(q) * qd))
+    }
+
+    /// Recursive Newton–Euler: the joint torques `τ = M q̈ + C q̇ + g·[with_gravity]`
+    /// that produce accelerations `qdd` at `(q, qd)`.
+    pub fn inverse_dynamics(
+        &self,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        qdd: &SVector<f64, N>,
+        with_gravity: bool,
+    ) -> SVector<f64, N> {
+        // Forward pass, every quantity in its own link frame.
+        let mut rot = [Matrix3::identity(); N]; // R_i: frame i in frame i−1
+        let mut f = [Vector3::zeros(); N];
+        let mut n = [Vector3::zeros(); N];
+        let mut w = Vector3::zeros();
+        let mut wd = Vector3::zeros();
+        // Gravity enters as an upward acceleration of the base.
+        let mut a = if with_gravity {
+            -self.gravity
+        } else {
+            Vector3::zeros()
+        };
+        for i in 0..N {
+            let jf = &self.joints[i];
+            let r = self.local_rotation(i, q[i]);
+            let rt = r.transpose();
+            let z = jf.axis;
+            // Origin acceleration of frame i (fixed offset on link i−1), then rotate.
+            a = rt * (a + wd.cross(&jf.origin) + w.cross(&w.cross(&jf.origin)));
+            let w_parent = rt * w;
+            w = w_parent + z * qd[i];
+            wd = rt * wd + z * qdd[i] + w_parent.cross(&(z * qd[i]));
+            let link = &self.links[i];
+            let ac = a + wd.cross(&link.com) + w.cross(&w.cross(&link.com));
+            f[i] = ac * link.mass;
+            n[i] = link.inertia * wd + w.cross(&(link.inertia * w));
+            rot[i] = r;
+        }
+        // Backward pass: forces and moments about each joint origin.
+        let mut tau = SVector::<f64, N>::zeros();
+        let mut f_child = Vector3::zeros();
+        let mut n_child = Vector3::zeros();
+        for i in (0..N).rev() {
+            let (fc, nc) = if i + 1 < N {
+                let r = rot[i + 1];
+                let fc = r * f_child;
+                (fc, r * n_child + self.joints[i + 1].origin.cross(&fc))
+            } else {
+                (Vector3::zeros(), Vector3::zeros())
+            };
+            let fi = f[i] + fc;
+            let ni = n[i] + nc + self.links[i].com.cross(&f[i]);
+            tau[i] = ni.dot(&self.joints[i].axis);
+            f_child = fi;
+            n_child = ni;
+        }
+        tau
+    }
+
+    /// `g(q) = ∂V/∂q`: the torques that hold the chain still against gravity.
+    pub fn gravity(&self, q: &SVector<f64, N>) -> SVector<f64, N> {
+        let z = SVector::<f64, N>::zeros();
+        self.inverse_dynamics(q, &z, &z, true)
+    }
+
+    /// `C(q, q̇) q̇`: Coriolis and centrifugal torques.
+    pub fn coriolis_torque(&self, q: &SVector<f64, N>, qd: &SVector<f64, N>) -> SVector<f64, N> {
+        self.inverse_dynamics(q, qd, &SVector::zeros(), false)
+    }
+
+    /// Composite-rigid-body algorithm: the joint-space mass matrix `M(q)`.
+    pub fn mass_matrix(&self, q: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        let poses = self.poses(q);
+        // Composite body of links i..N in base coordinates: mass, first moment
+        // (mass · centre of mass), and inertia about the base origin.
+        let mut m = [0.0; N];
+        let mut h = [Vector3::zeros(); N];
+        let mut ib = [Matrix3::zeros(); N];
+        for i in (0..N).rev() {
+            let l = &self.links[i];
+            let r = poses.rotation[i];
+            let c = poses.origin[i] + r * l.com;
+            let about_origin = r * l.inertia * r.transpose()
+                + (Matrix3::identity() * c.dot(&c) - c * c.transpose()) * l.mass;
+            m[i] = l.mass;
+            h[i] = c * l.mass;
+            ib[i] = about_origin;
+            if i + 1 < N {
+                m[i] += m[i + 1];
+                h[i] += h[i + 1];
+                ib[i] += ib[i + 1];
+            }
+        }
+        let mut mm = SMatrix::<f64, N, N>::zeros();
+        for j in 0..N {
+            let zj = poses.rotation[j] * self.joints[j].axis;
+            let oj = poses.origin[j];
+            // Spatial force (about the base origin) the composite body j.. needs for a
+            // unit acceleration of joint j alone: motion ω = zj, v(origin) = oj × zj.
+            let v0 = oj.cross(&zj);
+            let force = v0 * m[j] + zj.cross(&h[j]);
+            let moment = ib[j] * zj + h[j].cross(&v0);
+            for i in 0..=j {
+                let zi = poses.rotation[i] * self.joints[i].axis;
+                let oi = poses.origin[i];
+                // Torque about axis i through oi: zi · (moment − oi × force).
+                let val = zi.dot(&(moment - oi.cross(&force)));
+                mm[(i, j)] = val;
+                mm[(j, i)] = val;
+            }
+        }
+        mm
+    }
+
+    /// Christoffel-symbol Coriolis matrix,
+    /// `C_kj = Σ_i ½ (∂M_kj/∂q_i + ∂M_ki/∂q_j − ∂M_ij/∂q_k) q̇_i`, with the partial
+    /// derivatives of `M` by central differences (h = 1e-6, error ≈ 1e-11).
+    pub fn coriolis_matrix(&self, q: &SVector<f64, N>, qd: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        let h = 1e-6;
+        let mut dm = [SMatrix::<f64, N, N>::zeros(); N];
+        for i in 0..N {
+            let (mut qp, mut qm) = (*q, *q);
+            qp[i] += h;
+            qm[i] -= h;
+            dm[i] = (self.mass_matrix(&qp) - self.mass_matrix(&qm)) / (2.0 * h);
+        }
+        let mut c = SMatrix::<f64, N, N>::zeros();
+        for k in 0..N {
+            for j in 0..N {
+                let mut s = 0.0;
+                for i in 0..N {
+                    s += 0.5 * (dm[i][(k, j)] + dm[j][(k, i)] - dm[k][(i, j)]) * qd[i];
+                }
+                c[(k, j)] = s;
+            }
+        }
+        c
+    }
+
+    /// Forward dynamics `q̈ = M⁻¹ (τ − C q̇ − g)`. Returns `None` if `M` is not
+    /// positive definite (a malformed chain).
+    pub fn forward_dynamics(
+        &self,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        tau: &SVector<f64, N>,
+    ) -> Option<SVector<f64, N>> {
+        let bias = self.inverse_dynamics(q, qd, &SVector::zeros(), true);
+        let chol = self.mass_matrix(q).cholesky()?;
+        Some(chol.solve(&(tau - bias)))
+    }
+}
