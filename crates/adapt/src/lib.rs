@@ -3,5 +3,6 @@
 
 pub mod error;
 pub mod pid;
+pub mod pso;
 
 pub use error::{AdaptError, StepStatus};
