@@ -1,1 +1,8 @@
-//! The softctl scenario runner.
+//! The softctl scenario runner: closed-loop simulation of the plants under the
+//! controllers, the papers' metrics, and reference trajectories. The `softctl`
+//! binary is a thin command-line layer over this library.
+
+pub mod grub_demo;
+pub mod metrics;
+pub mod reference;
+pub mod runner;

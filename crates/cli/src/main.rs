@@ -1,2 +1,69 @@
-//! The `softctl` binary.
-fn main() {}
+//! The `softctl` binary: a thin command-line layer over `softctl_cli`.
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+use softctl_cli::grub_demo::run_grub_pid;
+use softctl_plant::units::rad_to_deg;
+
+/// Control of pneumatic soft robots: closed-loop simulation of the Grub, King Louie
+/// and the CARR ankle robot.
+#[derive(Parser)]
+#[command(name = "softctl", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// The built-in default run: the Grub (3 lb tip mass) tracking steps.
+    Run {
+        /// Seed of the sensor noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
+}
+
+fn main() -> std::process::ExitCode {
+    match real_main() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("softctl: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn real_main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command.unwrap_or(Command::Run { seed: 1 }) {
+        Command::Run { seed } => {
+            let r = run_grub_pid(seed);
+            println!("Grub, 3 lb tip mass, PID on the chamber pressure difference");
+            println!(
+                "{:>8} {:>10} {:>10} {:>10} {:>10}",
+                "t_s", "goal_deg", "q_deg", "p+_psi", "p-_psi"
+            );
+            let psi = softctl_plant::units::PA_PER_PSI;
+            for k in (0..r.t.len()).step_by(100) {
+                println!(
+                    "{:>8.1} {:>10.2} {:>10.2} {:>10.2} {:>10.2}",
+                    r.t[k],
+                    rad_to_deg(r.q_goal[k]),
+                    rad_to_deg(r.q[k]),
+                    r.u[k][0] / psi,
+                    r.u[k][1] / psi
+                );
+            }
+            let m = r.metrics;
+            println!(
+                "steps {}: RMS error {:.2} deg, q_goal error {:.2} deg, 95% rise time {:.2} s",
+                m.steps,
+                rad_to_deg(m.rms),
+                rad_to_deg(m.goal_error),
+                m.rise_time
+            );
+        }
+    }
+    Ok(())
+}
