@@ -1,0 +1,950 @@
+//! The embedded QP solver: a dual active-set method on the least-distance form of the
+//! QP, in fixed-size storage (no heap, `no_std`).
+//!
+//! # Method
+//! The approach is DAQP's (Arnström, Bemporad & Axehill, IEEE TAC 2022). At setup,
+//! `H = Rᵀ R` (Cholesky, once) and the QP of [`DenseQp`] becomes the least-distance
+//! problem
+//!
+//! ```text
+//! minimise ½‖w‖²   subject to   lo ≤ M w ≤ hi,     z = R⁻¹ (w − v),   v = R⁻ᵀ f,
+//! ```
+//!
+//! whose rows are the rows of `R⁻¹` (simple bounds: `R⁻¹` is upper triangular, so a
+//! bound row costs half a dense row) and of `A R⁻¹` (general rows), each normalised to
+//! unit length. A step changes only `f` and the bounds, hence only `v`, `lo`, `hi`:
+//! nothing is refactorised.
+//!
+//! The dual of the least-distance problem is solved by a primal active-set method on
+//! the multipliers `λ`. For a working set `W` the constrained stationary point solves
+//! `M_W M_Wᵀ λ* = −d_W` with the factor `M_W M_Wᵀ = L D Lᵀ`, which is updated, not
+//! recomputed, when a row enters (one forward substitution) or leaves (a rank-one
+//! update of the trailing block). If `λ*` has a wrong-signed entry the method steps
+//! from `λ` towards `λ*` until the first entry reaches zero and drops that row;
+//! otherwise `w = −M_Wᵀ λ*` and the most violated row joins `W`. A row that is
+//! linearly dependent on `W` (zero pivot) triggers DAQP's singular step along the
+//! null direction of `M_Wᵀ`. The loop ends when `λ*` has the right signs and `w`
+//! satisfies every row: the KKT conditions then hold to `primal_tol` / `dual_tol`.
+//!
+//! The objective is scaled so that `max diag H = 1` and rows are unit-length, so the
+//! tolerances are distances in the decision variables' own units.
+//!
+//! # Warm start
+//! `W` and its factor survive from one solve to the next (the factor depends only on
+//! which rows are in `W`, not on the bounds). Each solve restarts from `λ = 0` on the
+//! old `W`, which is always dual feasible: rows whose `λ*` has the wrong sign are
+//! dropped at no cost, and a good guess finishes in one or two iterations. After
+//! [`QpSolver::setup`] with new matrices the old `W` is refactorised row by row.
+//!
+//! # Why not ADMM (TinyMPC) or an interior-point method here
+//! ADMM stops at a tolerance on a fixed-point residual, so active constraints hold only
+//! approximately; an interior-point method cannot be warm-started and its cost does
+//! not drop when the active set is unchanged. A dual active-set method ends on an
+//! exact vertex of the active set, warm-starts naturally from the previous control
+//! step, and handles simple bounds at half the cost of general rows.
+
+use crate::error::{MpcError, SolveInfo, SolveStatus};
+use crate::qp::{DenseQp, QpSolver};
+use crate::settings::ActiveSetSettings;
+
+/// The embedded dual active-set solver for [`DenseQp<NZ, NM>`](DenseQp).
+///
+/// Memory: exactly [`ActiveSet::MEMORY_BYTES`] bytes, all inline (no heap). The
+/// figures for the shipped configurations are in [`crate::shapes`].
+#[derive(Clone, Debug)]
+pub struct ActiveSet<const NZ: usize, const NM: usize> {
+    settings: ActiveSetSettings,
+    n: usize,
+    m: usize,
+    /// Objective scale `1 / max diag H`.
+    obj_scale: f64,
+    /// Rows of `R⁻¹` normalised to unit length (upper triangular, row-major).
+    rs: [[f64; NZ]; NZ],
+    /// Norms of the rows of `R⁻¹`.
+    rn: [f64; NZ],
+    /// Rows of `A R⁻¹` normalised to unit length.
+    ms: [[f64; NZ]; NM],
+    /// Norms of the rows of `A R⁻¹` (0 marks an all-zero row, which is skipped).
+    mn: [f64; NM],
+    /// Lower and upper bounds of the least-distance problem, simple rows.
+    lo_s: [f64; NZ],
+    hi_s: [f64; NZ],
+    /// Lower and upper bounds of the least-distance problem, general rows.
+    lo_g: [f64; NM],
+    hi_g: [f64; NM],
+    /// `v = R⁻ᵀ f` (scaled objective).
+    v: [f64; NZ],
+    /// The least-distance iterate `w`.
+    w: [f64; NZ],
+    /// Working set: constraint ids (`< NZ` simple bound, `≥ NZ` general row `id − NZ`).
+    ws: [usize; NZ],
+    /// Per working-set slot: the upper side is active.
+    upper: [bool; NZ],
+    n_active: usize,
+    /// Membership flags, simple rows.
+    in_ws_s: [bool; NZ],
+    /// Membership flags, general rows.
+    in_ws_g: [bool; NM],
+    /// Unit lower-triangular factor of `M_W M_Wᵀ` (row-major, strictly lower part used).
+    l: [[f64; NZ]; NZ],
+    /// Diagonal of the factor.
+    dg: [f64; NZ],
+    lam: [f64; NZ],
+    lam_star: [f64; NZ],
+    /// Forward-substitution values, valid for slots `< reuse`.
+    fwd: [f64; NZ],
+    reuse: usize,
+    /// Factor row of a constraint about to enter the working set.
+    srow: [f64; NZ],
+    /// Primal solution.
+    z: [f64; NZ],
+    /// Multipliers of the simple bounds and of the general rows (QP convention).
+    y_s: [f64; NZ],
+    y_g: [f64; NM],
+    /// Scratch for the general-row scaling and the setup-time refactorisation.
+    scratch_g: [f64; NM],
+    scratch_ids: [usize; NZ],
+}
+
+impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
+    /// `core::mem::size_of::<ActiveSet<NZ, NM>>()`, spelled out (checked by a test):
+    /// `8·(2·NZ² + NM·NZ + 12·NZ + 5·NM + 1)` bytes of floats (`R⁻¹`, `A R⁻¹`, the
+    /// working-set factor and the vectors), `(2·NZ + 4)` words of indices, the
+    /// 32-byte settings and `2·NZ + NM` flag bytes, rounded up to 8.
+    pub const MEMORY_BYTES: usize = {
+        let floats = 2 * NZ * NZ + NM * NZ + 12 * NZ + 5 * NM + 1;
+        let words = 2 * NZ + 4;
+        let settings = 32;
+        let flags = 2 * NZ + NM;
+        let raw = floats * 8 + words * core::mem::size_of::<usize>() + settings + flags;
+        raw.div_ceil(8) * 8
+    };
+
+    /// A solver with the given settings; call [`QpSolver::setup`] before solving.
+    pub const fn new(settings: ActiveSetSettings) -> Self {
+        ActiveSet {
+            settings,
+            n: 0,
+            m: 0,
+            obj_scale: 1.0,
+            rs: [[0.0; NZ]; NZ],
+            rn: [0.0; NZ],
+            ms: [[0.0; NZ]; NM],
+            mn: [0.0; NM],
+            lo_s: [0.0; NZ],
+            hi_s: [0.0; NZ],
+            lo_g: [0.0; NM],
+            hi_g: [0.0; NM],
+            v: [0.0; NZ],
+            w: [0.0; NZ],
+            ws: [0; NZ],
+            upper: [false; NZ],
+            n_active: 0,
+            in_ws_s: [false; NZ],
+            in_ws_g: [false; NM],
+            l: [[0.0; NZ]; NZ],
+            dg: [0.0; NZ],
+            lam: [0.0; NZ],
+            lam_star: [0.0; NZ],
+            fwd: [0.0; NZ],
+            reuse: 0,
+            srow: [0.0; NZ],
+            z: [0.0; NZ],
+            y_s: [0.0; NZ],
+            y_g: [0.0; NM],
+            scratch_g: [0.0; NM],
+            scratch_ids: [0; NZ],
+        }
+    }
+
+    /// The settings in force.
+    pub fn settings(&self) -> &ActiveSetSettings {
+        &self.settings
+    }
+
+    /// Replaces the settings (validated).
+    pub fn set_settings(&mut self, settings: ActiveSetSettings) -> Result<(), MpcError> {
+        settings.validate()?;
+        self.settings = settings;
+        Ok(())
+    }
+
+    /// Forgets the working set: the next solve starts cold.
+    pub fn reset(&mut self) {
+        while self.n_active > 0 {
+            self.clear_slot_flag(self.n_active - 1);
+            self.n_active -= 1;
+        }
+        self.reuse = 0;
+    }
+
+    /// Number of constraints in the working set after the last solve.
+    pub fn active_count(&self) -> usize {
+        self.n_active
+    }
+
+    /// Multipliers of the simple bounds after the last optimal solve (positive: upper
+    /// bound active, negative: lower bound active).
+    pub fn bound_multipliers(&self) -> &[f64; NZ] {
+        &self.y_s
+    }
+
+    /// Multipliers of the general rows after the last optimal solve (same signs).
+    pub fn row_multipliers(&self) -> &[f64; NM] {
+        &self.y_g
+    }
+
+    // --- rows of the least-distance problem -------------------------------------
+
+    #[inline]
+    fn row_dot(&self, c: usize, x: &[f64; NZ]) -> f64 {
+        let n = self.n;
+        if c < NZ {
+            dot(&self.rs[c][c..n], &x[c..n])
+        } else {
+            dot(&self.ms[c - NZ][..n], &x[..n])
+        }
+    }
+
+    #[inline]
+    fn rows_dot(&self, a: usize, b: usize) -> f64 {
+        let n = self.n;
+        match (a < NZ, b < NZ) {
+            (true, true) => {
+                let s = a.max(b);
+                dot(&self.rs[a][s..n], &self.rs[b][s..n])
+            }
+            (true, false) => dot(&self.rs[a][a..n], &self.ms[b - NZ][a..n]),
+            (false, true) => dot(&self.rs[b][b..n], &self.ms[a - NZ][b..n]),
+            (false, false) => dot(&self.ms[a - NZ][..n], &self.ms[b - NZ][..n]),
+        }
+    }
+
+    #[inline]
+    fn bound(&self, c: usize, upper: bool) -> f64 {
+        match (c < NZ, upper) {
+            (true, true) => self.hi_s[c],
+            (true, false) => self.lo_s[c],
+            (false, true) => self.hi_g[c - NZ],
+            (false, false) => self.lo_g[c - NZ],
+        }
+    }
+
+    fn set_flag(&mut self, c: usize, on: bool) {
+        if c < NZ {
+            self.in_ws_s[c] = on;
+        } else {
+            self.in_ws_g[c - NZ] = on;
+        }
+    }
+
+    fn clear_slot_flag(&mut self, slot: usize) {
+        let c = self.ws[slot];
+        self.set_flag(c, false);
+    }
+
+    // --- working-set factor -----------------------------------------------------
+
+    /// Fills `srow` with the factor row of constraint `c` against the working set and
+    /// returns its pivot (≈ 0 when `c` is linearly dependent on the working set).
+    fn factor_row(&mut self, c: usize) -> f64 {
+        let k = self.n_active;
+        // Gram entries with the rows already in W, then forward substitution.
+        for i in 0..k {
+            let mut y = self.rows_dot(self.ws[i], c);
+            for j in 0..i {
+                y -= self.l[i][j] * self.srow[j] * self.dg[j];
+            }
+            self.srow[i] = y / self.dg[i];
+        }
+        let mut dnew = self.rows_dot(c, c);
+        for i in 0..k {
+            dnew -= self.srow[i] * self.srow[i] * self.dg[i];
+        }
+        dnew
+    }
+
+    /// Appends constraint `c` with multiplier `lam` if it is linearly independent of the
+    /// working set; `false` (nothing changed) otherwise.
+    fn try_append(&mut self, c: usize, upper: bool, lam: f64) -> bool {
+        let k = self.n_active;
+        let dnew = self.factor_row(c);
+        if k >= self.n || !(dnew >= self.settings.singular_tol) {
+            return false;
+        }
+        self.l[k][..k].copy_from_slice(&self.srow[..k]);
+        self.ws[k] = c;
+        self.upper[k] = upper;
+        self.lam[k] = lam;
+        self.dg[k] = dnew;
+        self.n_active = k + 1;
+        self.set_flag(c, true);
+        true
+    }
+
+    /// Adds violated constraint `c` to the working set. When it is linearly dependent
+    /// on the working set, takes DAQP's singular step first: moves `λ` along the null
+    /// direction `p` of `[M_W; m_c]ᵀ` (oriented to increase the dual objective) until a
+    /// multiplier reaches zero, drops that row, and tries again. `false` when nothing
+    /// blocks the singular step: the constraints are inconsistent.
+    fn add(&mut self, c: usize, upper: bool) -> bool {
+        let mut lam_c = 0.0;
+        loop {
+            if self.try_append(c, upper, lam_c) {
+                return true;
+            }
+            // srow holds c's factor row; p = −L⁻ᵀ srow on W, 1 on c, times the side.
+            let k = self.n_active;
+            let side = if upper { 1.0 } else { -1.0 };
+            for i in (0..k).rev() {
+                let mut x = -self.srow[i];
+                for j in i + 1..k {
+                    x -= self.l[j][i] * self.lam_star[j];
+                }
+                self.lam_star[i] = x;
+            }
+            let mut best = f64::INFINITY;
+            let mut r = usize::MAX;
+            for i in 0..k {
+                let p = side * self.lam_star[i];
+                if self.wrong_sign(i, p) {
+                    let a = -self.lam[i] / p;
+                    if a < best {
+                        best = a;
+                        r = i;
+                    }
+                }
+            }
+            if r == usize::MAX {
+                return false;
+            }
+            for i in 0..k {
+                self.lam[i] += best * side * self.lam_star[i];
+            }
+            lam_c += best * side;
+            self.remove(r);
+        }
+    }
+
+    /// Removes working-set slot `r`: a rank-one update of the factor's trailing block.
+    fn remove(&mut self, r: usize) {
+        let k = self.n_active;
+        self.clear_slot_flag(r);
+        // w = column r of L below the diagonal; alpha = D_r.
+        let mut alpha = self.dg[r];
+        let mut wv = [0.0; NZ];
+        for i in r + 1..k {
+            wv[i - r - 1] = self.l[i][r];
+        }
+        // Shift rows up and drop column r.
+        for i in r..k - 1 {
+            for j in 0..r {
+                self.l[i][j] = self.l[i + 1][j];
+            }
+            for j in r..i {
+                self.l[i][j] = self.l[i + 1][j + 1];
+            }
+            self.dg[i] = self.dg[i + 1];
+            self.ws[i] = self.ws[i + 1];
+            self.upper[i] = self.upper[i + 1];
+            self.lam[i] = self.lam[i + 1];
+        }
+        let t_len = k - 1 - r;
+        // L₂₂ D₂ L₂₂ᵀ + alpha w wᵀ (Gill, Golub, Murray & Saunders, method C1).
+        for t in 0..t_len {
+            let p = wv[t];
+            let row = r + t;
+            let dn = self.dg[row] + alpha * p * p;
+            let beta = p * alpha / dn;
+            alpha = self.dg[row] * alpha / dn;
+            self.dg[row] = dn;
+            for s in t + 1..t_len {
+                wv[s] -= p * self.l[r + s][row];
+                self.l[r + s][row] += beta * wv[s];
+            }
+        }
+        self.n_active = k - 1;
+        if r < self.reuse {
+            self.reuse = r;
+        }
+    }
+
+    /// `λ*` for the current working set (forward substitutions reused where valid).
+    fn compute_csp(&mut self) {
+        let k = self.n_active;
+        for i in self.reuse..k {
+            let mut s = -self.bound(self.ws[i], self.upper[i]);
+            for j in 0..i {
+                s -= self.l[i][j] * self.fwd[j];
+            }
+            self.fwd[i] = s;
+        }
+        self.reuse = k;
+        for i in (0..k).rev() {
+            let mut s = self.fwd[i] / self.dg[i];
+            for j in i + 1..k {
+                s -= self.l[j][i] * self.lam_star[j];
+            }
+            self.lam_star[i] = s;
+        }
+    }
+
+    #[inline]
+    fn wrong_sign(&self, i: usize, x: f64) -> bool {
+        let tol = self.settings.dual_tol;
+        if self.upper[i] {
+            x < -tol
+        } else {
+            x > tol
+        }
+    }
+
+    /// Regular case: step towards `λ*` and drop the first blocking row. `false` when
+    /// `λ*` is dual feasible.
+    fn remove_blocking(&mut self) -> bool {
+        let mut best = f64::INFINITY;
+        let mut r = usize::MAX;
+        for i in 0..self.n_active {
+            if self.wrong_sign(i, self.lam_star[i]) {
+                let a = self.lam[i] / (self.lam[i] - self.lam_star[i]);
+                if a < best {
+                    best = a;
+                    r = i;
+                }
+            }
+        }
+        if r == usize::MAX {
+            return false;
+        }
+        for i in 0..self.n_active {
+            self.lam[i] += best * (self.lam_star[i] - self.lam[i]);
+        }
+        self.remove(r);
+        true
+    }
+
+    /// `w = −M_Wᵀ λ`.
+    fn primal_from_lam(&mut self) {
+        let n = self.n;
+        self.w[..n].fill(0.0);
+        for i in 0..self.n_active {
+            let c = self.ws[i];
+            let a = -self.lam[i];
+            if c < NZ {
+                axpy(a, &self.rs[c][c..n], &mut self.w[c..n]);
+            } else {
+                axpy(a, &self.ms[c - NZ][..n], &mut self.w[..n]);
+            }
+        }
+    }
+
+    /// The most violated row not in `W`, by more than `primal_tol`.
+    fn most_violated(&self) -> Option<(usize, bool)> {
+        let mut worst = -self.settings.primal_tol;
+        let mut pick = None;
+        for i in 0..self.n {
+            if self.in_ws_s[i] {
+                continue;
+            }
+            let val = self.row_dot(i, &self.w);
+            if self.hi_s[i] - val < worst {
+                worst = self.hi_s[i] - val;
+                pick = Some((i, true));
+            } else if val - self.lo_s[i] < worst {
+                worst = val - self.lo_s[i];
+                pick = Some((i, false));
+            }
+        }
+        for g in 0..self.m {
+            if self.in_ws_g[g] || self.mn[g] == 0.0 {
+                continue;
+            }
+            let val = dot(&self.ms[g][..self.n], &self.w[..self.n]);
+            if self.hi_g[g] - val < worst {
+                worst = self.hi_g[g] - val;
+                pick = Some((g + NZ, true));
+            } else if val - self.lo_g[g] < worst {
+                worst = val - self.lo_g[g];
+                pick = Some((g + NZ, false));
+            }
+        }
+        pick
+    }
+
+    /// `z = R⁻¹ (w − v)`.
+    fn primal_solution(&mut self) {
+        let n = self.n;
+        let mut t = [0.0; NZ];
+        for j in 0..n {
+            t[j] = self.w[j] - self.v[j];
+        }
+        for i in 0..n {
+            self.z[i] = self.rn[i] * dot(&self.rs[i][i..n], &t[i..n]);
+        }
+    }
+
+    fn multipliers(&mut self) {
+        self.y_s.fill(0.0);
+        self.y_g.fill(0.0);
+        let inv = 1.0 / self.obj_scale;
+        for i in 0..self.n_active {
+            let c = self.ws[i];
+            if c < NZ {
+                self.y_s[c] = self.lam[i] / self.rn[c] * inv;
+            } else {
+                self.y_g[c - NZ] = self.lam[i] / self.mn[c - NZ] * inv;
+            }
+        }
+    }
+}
+
+impl<const NZ: usize, const NM: usize> Default for ActiveSet<NZ, NM> {
+    fn default() -> Self {
+        Self::new(ActiveSetSettings::default())
+    }
+}
+
+impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
+    fn setup(&mut self, qp: &DenseQp<NZ, NM>) -> Result<(), MpcError> {
+        let (n, m) = (qp.n, qp.m);
+        if n > NZ {
+            return Err(MpcError::DecisionCapacity {
+                needed: n,
+                capacity: NZ,
+            });
+        }
+        if m > NM {
+            return Err(MpcError::ConstraintCapacity {
+                needed: m,
+                capacity: NM,
+            });
+        }
+        self.settings.validate()?;
+        // Remember the working set to refactorise it for the new rows.
+        let mut kept = 0;
+        if self.settings.warm_start {
+            for i in 0..self.n_active {
+                let c = self.ws[i];
+                if (c < NZ && c < n) || (c >= NZ && c - NZ < m) {
+                    self.scratch_ids[kept] = c;
+                    self.upper[kept] = self.upper[i];
+                    kept += 1;
+                }
+            }
+        }
+        self.reset();
+        self.n = n;
+        self.m = m;
+        if n == 0 {
+            return Ok(());
+        }
+        let mut hmax: f64 = 0.0;
+        for i in 0..n {
+            if !qp.h[i][i].is_finite() {
+                return Err(MpcError::NonFiniteData("Hessian"));
+            }
+            hmax = hmax.max(qp.h[i][i]);
+        }
+        if hmax <= 0.0 {
+            return Err(MpcError::NotPositiveDefinite);
+        }
+        self.obj_scale = 1.0 / hmax;
+        // Cholesky H·s = Lc Lcᵀ into `l` (used as scratch).
+        let s = self.obj_scale;
+        for j in 0..n {
+            let mut d = qp.h[j][j] * s;
+            for k in 0..j {
+                d -= self.l[j][k] * self.l[j][k];
+            }
+            if !(d > 0.0) {
+                return Err(MpcError::NotPositiveDefinite);
+            }
+            let djj = libm::sqrt(d);
+            self.l[j][j] = djj;
+            for i in j + 1..n {
+                let mut x = 0.5 * (qp.h[i][j] + qp.h[j][i]) * s;
+                for k in 0..j {
+                    x -= self.l[i][k] * self.l[j][k];
+                }
+                self.l[i][j] = x / djj;
+            }
+        }
+        // R⁻¹ = (Lc⁻¹)ᵀ: row i of R⁻¹ is column i of Lc⁻¹ (forward substitution).
+        for i in 0..n {
+            let row = &mut self.rs[i];
+            row[..i].fill(0.0);
+            row[i] = 1.0 / self.l[i][i];
+            for k in i + 1..n {
+                let mut x = 0.0;
+                for t in i..k {
+                    x -= self.l[k][t] * row[t];
+                }
+                row[k] = x / self.l[k][k];
+            }
+            let nrm = libm::sqrt(dot(&row[i..n], &row[i..n]));
+            self.rn[i] = nrm;
+            for x in &mut row[i..n] {
+                *x /= nrm;
+            }
+        }
+        // Rows of A R⁻¹, normalised.
+        for g in 0..m {
+            let mut row = [0.0; NZ];
+            for i in 0..n {
+                let a = qp.a[g][i];
+                if !a.is_finite() {
+                    return Err(MpcError::NonFiniteData("constraint matrix"));
+                }
+                if a != 0.0 {
+                    axpy(a * self.rn[i], &self.rs[i][i..n], &mut row[i..n]);
+                }
+            }
+            let nrm = libm::sqrt(dot(&row[..n], &row[..n]));
+            self.mn[g] = nrm;
+            if nrm > 0.0 {
+                for x in &mut row[..n] {
+                    *x /= nrm;
+                }
+            }
+            self.ms[g] = row;
+        }
+        // Clear the factor scratch and rebuild the kept working set.
+        for row in self.l.iter_mut().take(n) {
+            row[..n].fill(0.0);
+        }
+        for i in 0..kept {
+            let c = self.scratch_ids[i];
+            let up = self.upper[i];
+            if c >= NZ && self.mn[c - NZ] == 0.0 {
+                continue;
+            }
+            // Rows that became dependent under the new matrices are left out.
+            self.try_append(c, up, 0.0);
+        }
+        Ok(())
+    }
+
+    fn solve(&mut self, qp: &DenseQp<NZ, NM>) -> SolveInfo {
+        let (n, m) = (self.n, self.m);
+        if n == 0 {
+            return SolveInfo::default();
+        }
+        // v = R⁻ᵀ f·s.
+        self.v[..n].fill(0.0);
+        for i in 0..n {
+            let a = self.rn[i] * qp.f[i] * self.obj_scale;
+            axpy(a, &self.rs[i][i..n], &mut self.v[i..n]);
+        }
+        // Least-distance bounds.
+        let mut consistent = true;
+        for i in 0..n {
+            let shift = dot(&self.rs[i][i..n], &self.v[i..n]);
+            self.lo_s[i] = qp.lb[i] / self.rn[i] + shift;
+            self.hi_s[i] = qp.ub[i] / self.rn[i] + shift;
+            consistent &= qp.lb[i] <= qp.ub[i];
+        }
+        for g in 0..m {
+            self.scratch_g[g] = dot(&self.ms[g][..n], &self.v[..n]);
+        }
+        for g in 0..m {
+            let nrm = self.mn[g];
+            if nrm > 0.0 {
+                self.lo_g[g] = qp.bl[g] / nrm + self.scratch_g[g];
+                self.hi_g[g] = qp.bu[g] / nrm + self.scratch_g[g];
+            } else {
+                consistent &= qp.bl[g] <= 0.0 && qp.bu[g] >= 0.0;
+            }
+            consistent &= qp.bl[g] <= qp.bu[g];
+        }
+        // Start from λ = 0 on the previous working set (or an empty one).
+        if !self.settings.warm_start {
+            self.reset();
+        }
+        self.lam[..self.n_active].fill(0.0);
+        self.reuse = 0;
+
+        let mut status = if consistent {
+            SolveStatus::IterationLimit
+        } else {
+            SolveStatus::Infeasible
+        };
+        let mut iterations = 0;
+        while consistent && iterations < self.settings.max_iter {
+            iterations += 1;
+            self.compute_csp();
+            if self.remove_blocking() {
+                continue;
+            }
+            self.lam[..self.n_active].copy_from_slice(&self.lam_star[..self.n_active]);
+            self.primal_from_lam();
+            match self.most_violated() {
+                None => {
+                    status = SolveStatus::Optimal;
+                    break;
+                }
+                Some((c, up)) => {
+                    if !self.add(c, up) {
+                        status = SolveStatus::Infeasible;
+                        break;
+                    }
+                }
+            }
+        }
+        if status != SolveStatus::Optimal {
+            // Last dual iterate, clipped to the simple bounds.
+            self.primal_from_lam();
+            self.primal_solution();
+            for i in 0..n {
+                self.z[i] = self.z[i].max(qp.lb[i]).min(qp.ub[i]);
+                if !self.z[i].is_finite() {
+                    self.z[i] = if qp.lb[i].is_finite() {
+                        qp.lb[i]
+                    } else if qp.ub[i].is_finite() {
+                        qp.ub[i]
+                    } else {
+                        0.0
+                    };
+                }
+            }
+            self.y_s.fill(0.0);
+            self.y_g.fill(0.0);
+        } else {
+            self.primal_solution();
+            self.multipliers();
+        }
+        SolveInfo { status, iterations }
+    }
+
+    fn solution(&self) -> &[f64; NZ] {
+        &self.z
+    }
+}
+
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+#[inline]
+fn axpy(a: f64, x: &[f64], y: &mut [f64]) {
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi += a * xi;
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    /// A small deterministic generator for test problems (SplitMix64).
+    pub(crate) struct Rng(pub u64);
+    impl Rng {
+        pub(crate) fn next_u64(&mut self) -> u64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^ (z >> 31)
+        }
+        /// Uniform in [lo, hi).
+        pub(crate) fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+            lo + (hi - lo) * ((self.next_u64() >> 11) as f64 / (1u64 << 53) as f64)
+        }
+    }
+
+    /// A random strictly convex QP with `n` variables and `m` rows whose bounds cut
+    /// through the unconstrained minimiser (so constraints are active) but contain a
+    /// known feasible point.
+    pub(crate) fn random_qp<const NZ: usize, const NM: usize>(
+        rng: &mut Rng,
+        n: usize,
+        m: usize,
+    ) -> DenseQp<NZ, NM> {
+        let mut qp = DenseQp::<NZ, NM>::new();
+        qp.n = n;
+        qp.m = m;
+        // H = GᵀG + 0.1 I.
+        let mut g = [[0.0; NZ]; NZ];
+        for row in g.iter_mut().take(n) {
+            for x in row.iter_mut().take(n) {
+                *x = rng.uniform(-1.0, 1.0);
+            }
+        }
+        for i in 0..n {
+            for j in 0..n {
+                qp.h[i][j] = (0..n).map(|k| g[k][i] * g[k][j]).sum::<f64>();
+            }
+            qp.h[i][i] += 0.1;
+            qp.f[i] = rng.uniform(-3.0, 3.0);
+        }
+        // A feasible point z0 in [-1, 1]; bounds around it.
+        let z0: [f64; NZ] = core::array::from_fn(|i| if i < n { rng.uniform(-0.5, 0.5) } else { 0.0 });
+        for i in 0..n {
+            qp.lb[i] = z0[i] - rng.uniform(0.0, 1.0);
+            qp.ub[i] = z0[i] + rng.uniform(0.0, 1.0);
+            if rng.uniform(0.0, 1.0) < 0.2 {
+                qp.lb[i] = f64::NEG_INFINITY;
+            }
+        }
+        for r in 0..m {
+            for j in 0..n {
+                qp.a[r][j] = rng.uniform(-1.0, 1.0);
+            }
+            let az: f64 = (0..n).map(|j| qp.a[r][j] * z0[j]).sum();
+            qp.bl[r] = az - rng.uniform(0.0, 0.5);
+            qp.bu[r] = az + rng.uniform(0.0, 0.5);
+            if rng.uniform(0.0, 1.0) < 0.3 {
+                qp.bu[r] = f64::INFINITY;
+            }
+        }
+        qp
+    }
+
+    fn assert_kkt<const NZ: usize, const NM: usize>(
+        qp: &DenseQp<NZ, NM>,
+        s: &ActiveSet<NZ, NM>,
+        tol: f64,
+    ) {
+        let r = qp.kkt_residuals(s.solution(), s.bound_multipliers(), s.row_multipliers());
+        assert!(r.max() <= tol, "KKT residuals {r:?}");
+    }
+
+    #[test]
+    fn unconstrained_equals_newton_step() {
+        let mut qp = DenseQp::<3, 1>::new();
+        qp.n = 3;
+        qp.h = [[4.0, 1.0, 0.0], [1.0, 3.0, 0.5], [0.0, 0.5, 2.0]];
+        qp.f = [1.0, -2.0, 0.5];
+        let mut s = ActiveSet::<3, 1>::default();
+        s.setup(&qp).unwrap();
+        let info = s.solve(&qp);
+        assert_eq!(info.status, SolveStatus::Optimal);
+        // H z = −f by hand (Cramer's rule).
+        let h = nalgebra::Matrix3::from_fn(|i, j| qp.h[i][j]);
+        let z = h.lu().solve(&-nalgebra::Vector3::from(qp.f)).unwrap();
+        for i in 0..3 {
+            assert!((s.solution()[i] - z[i]).abs() < 1e-13);
+        }
+        assert_eq!(s.active_count(), 0);
+    }
+
+    #[test]
+    fn box_constrained_separable_is_clipped_newton_step() {
+        // Diagonal H: the solution is the clipped unconstrained minimiser.
+        let mut qp = DenseQp::<4, 0>::new();
+        qp.n = 4;
+        for i in 0..4 {
+            qp.h[i][i] = (i + 1) as f64;
+            qp.f[i] = [-5.0, 3.0, 0.2, -0.1][i];
+            qp.lb[i] = -1.0;
+            qp.ub[i] = 1.0;
+        }
+        let mut s = ActiveSet::<4, 0>::default();
+        s.setup(&qp).unwrap();
+        assert!(s.solve(&qp).status.is_optimal());
+        let expect = [1.0, -1.0, -0.2 / 3.0, 0.025];
+        for i in 0..4 {
+            assert!((s.solution()[i] - expect[i]).abs() < 1e-14, "{i}");
+        }
+        assert!((s.bound_multipliers()[0] - 4.0).abs() < 1e-12); // −(h z + f) = 4
+        assert!((s.bound_multipliers()[1] + 1.0).abs() < 1e-12);
+        assert_kkt(&qp, &s, 1e-12);
+    }
+
+    #[test]
+    fn random_problems_meet_kkt_cold_and_warm() {
+        let mut rng = Rng(7);
+        for trial in 0..300 {
+            let n = 1 + (rng.next_u64() % 12) as usize;
+            let m = (rng.next_u64() % 16) as usize;
+            let qp = random_qp::<12, 16>(&mut rng, n, m);
+            let mut s = ActiveSet::<12, 16>::default();
+            s.setup(&qp).unwrap();
+            let info = s.solve(&qp);
+            assert_eq!(info.status, SolveStatus::Optimal, "trial {trial}");
+            assert_kkt(&qp, &s, 1e-9);
+            // Warm re-solve of the same problem: one iteration, same answer.
+            let z = *s.solution();
+            let info2 = s.solve(&qp);
+            assert!(info2.status.is_optimal());
+            assert!(info2.iterations <= 1 + s.active_count() as u32);
+            for i in 0..n {
+                assert!((s.solution()[i] - z[i]).abs() < 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn dependent_rows_take_the_singular_step() {
+        // Three rows on two variables all active: z1 ≤ 0, z2 ≤ 0, z1 + z2 ≤ 0, with
+        // the minimiser far in the positive quadrant: the third row is dependent.
+        let mut qp = DenseQp::<2, 3>::new();
+        qp.n = 2;
+        qp.m = 3;
+        qp.h = [[1.0, 0.0], [0.0, 1.0]];
+        qp.f = [-1.0, -2.0];
+        qp.a = [[1.0, 1.0], [1.0, 0.0], [0.0, 1.0]];
+        qp.bu = [0.0, 0.0, 0.0];
+        let mut s = ActiveSet::<2, 3>::default();
+        s.setup(&qp).unwrap();
+        assert!(s.solve(&qp).status.is_optimal());
+        assert!(s.solution()[0].abs() < 1e-12 && s.solution()[1].abs() < 1e-12);
+        assert_kkt(&qp, &s, 1e-12);
+    }
+
+    #[test]
+    fn inconsistent_bounds_are_reported_and_the_iterate_is_clipped() {
+        let mut qp = DenseQp::<2, 1>::new();
+        qp.n = 2;
+        qp.m = 1;
+        qp.h = [[1.0, 0.0], [0.0, 1.0]];
+        qp.lb = [0.0, 0.0];
+        qp.ub = [1.0, 1.0];
+        qp.a = [[1.0, 1.0]];
+        qp.bl = [3.0]; // z1 + z2 ≥ 3 with both ≤ 1
+        let mut s = ActiveSet::<2, 1>::default();
+        s.setup(&qp).unwrap();
+        let info = s.solve(&qp);
+        assert_eq!(info.status, SolveStatus::Infeasible);
+        for i in 0..2 {
+            assert!((0.0..=1.0).contains(&s.solution()[i]));
+        }
+    }
+
+    #[test]
+    fn iteration_cap_returns_clipped_iterate() {
+        let mut rng = Rng(99);
+        let qp = random_qp::<10, 10>(&mut rng, 10, 10);
+        let mut settings = ActiveSetSettings::default();
+        settings.max_iter = 1;
+        let mut s = ActiveSet::<10, 10>::new(settings);
+        s.setup(&qp).unwrap();
+        let info = s.solve(&qp);
+        assert_eq!(info.status, SolveStatus::IterationLimit);
+        for i in 0..10 {
+            let z = s.solution()[i];
+            assert!(z.is_finite() && z >= qp.lb[i] && z <= qp.ub[i]);
+        }
+    }
+
+    #[test]
+    fn indefinite_hessian_is_rejected() {
+        let mut qp = DenseQp::<2, 0>::new();
+        qp.n = 2;
+        qp.h = [[1.0, 2.0], [2.0, 1.0]];
+        let mut s = ActiveSet::<2, 0>::default();
+        assert_eq!(s.setup(&qp), Err(MpcError::NotPositiveDefinite));
+    }
+
+    #[test]
+    fn memory_formula_matches_layout() {
+        assert_eq!(
+            ActiveSet::<12, 16>::MEMORY_BYTES,
+            core::mem::size_of::<ActiveSet<12, 16>>()
+        );
+        assert_eq!(
+            ActiveSet::<3, 1>::MEMORY_BYTES,
+            core::mem::size_of::<ActiveSet<3, 1>>()
+        );
+    }
+}

@@ -1,0 +1,119 @@
+//! Solver and controller settings: plain structs with `Default` and `validate()`.
+
+use crate::error::MpcError;
+
+/// Settings of the embedded dual active-set solver ([`crate::ActiveSet`]).
+///
+/// Tolerances act on the solver's internal least-distance problem, whose constraint
+/// rows are normalised to unit length and whose objective is scaled so that the
+/// Hessian's largest diagonal entry is 1: `primal_tol` is then a distance in the
+/// decision variables' (scaled) units. Scale inputs so that one unit is meaningful
+/// (see [`crate::Scaling`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct ActiveSetSettings {
+    /// Cap on working-set changes per solve.
+    pub max_iter: u32,
+    /// Largest constraint violation accepted at the solution.
+    pub primal_tol: f64,
+    /// Largest wrong-signed multiplier accepted at the solution.
+    pub dual_tol: f64,
+    /// A new working-set row whose pivot falls below this is treated as linearly
+    /// dependent on the others (the singular step of the method).
+    pub singular_tol: f64,
+    /// Start each solve from the previous solve's working set.
+    pub warm_start: bool,
+}
+
+impl Default for ActiveSetSettings {
+    fn default() -> Self {
+        ActiveSetSettings {
+            max_iter: 500,
+            primal_tol: 1e-10,
+            dual_tol: 1e-12,
+            singular_tol: 1e-11,
+            warm_start: true,
+        }
+    }
+}
+
+impl ActiveSetSettings {
+    /// Checks every field's range.
+    pub fn validate(&self) -> Result<(), MpcError> {
+        if self.max_iter == 0 {
+            return Err(MpcError::InvalidSetting("max_iter must be at least 1"));
+        }
+        for (v, name) in [
+            (self.primal_tol, "primal_tol must be finite and > 0"),
+            (self.dual_tol, "dual_tol must be finite and > 0"),
+            (self.singular_tol, "singular_tol must be finite and > 0"),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(MpcError::InvalidSetting(name));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Controller settings that are not weights, limits or scales.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct MpcSettings {
+    /// Control horizon `N_u` (1 ≤ `N_u` ≤ N): moves are free for the first `N_u`
+    /// steps and held at `u_{N_u−1}` after. `None` means `N_u = N`.
+    pub control_horizon: Option<usize>,
+    /// Embedded solver settings (ignored by the Clarabel backend).
+    pub solver: ActiveSetSettings,
+}
+
+impl Default for MpcSettings {
+    fn default() -> Self {
+        MpcSettings {
+            control_horizon: None,
+            solver: ActiveSetSettings::default(),
+        }
+    }
+}
+
+impl MpcSettings {
+    /// Checks the solver settings and that `1 ≤ N_u ≤ horizon`.
+    pub fn validate(&self, horizon: usize) -> Result<(), MpcError> {
+        self.solver.validate()?;
+        match self.control_horizon {
+            Some(nc) if nc == 0 || nc > horizon => Err(MpcError::InvalidSetting(
+                "control_horizon must be between 1 and the prediction horizon",
+            )),
+            _ => Ok(()),
+        }
+    }
+
+    /// `N_u` for a prediction horizon `horizon`.
+    pub fn control_horizon_for(&self, horizon: usize) -> usize {
+        self.control_horizon.unwrap_or(horizon)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate_and_bad_values_are_named() {
+        assert!(MpcSettings::default().validate(10).is_ok());
+        let mut s = MpcSettings::default();
+        s.control_horizon = Some(11);
+        assert!(s.validate(10).is_err());
+        s.control_horizon = Some(0);
+        assert!(s.validate(10).is_err());
+        let mut a = ActiveSetSettings::default();
+        a.primal_tol = f64::NAN;
+        assert_eq!(
+            a.validate(),
+            Err(MpcError::InvalidSetting("primal_tol must be finite and > 0"))
+        );
+        a = ActiveSetSettings::default();
+        a.max_iter = 0;
+        assert!(a.validate().is_err());
+    }
+}
