@@ -22,6 +22,12 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// Print the King Louie arm as URDF (for Foxglove, RViz and other tools).
+    Urdf {
+        /// Payload in the gripper, lb (0–3 in paper A).
+        #[arg(long, default_value_t = 0.0)]
+        payload_lb: f64,
+    },
 }
 
 fn main() -> std::process::ExitCode {
@@ -63,6 +69,16 @@ fn real_main() -> Result<()> {
                 rad_to_deg(m.goal_error),
                 m.rise_time
             );
+        }
+        Command::Urdf { payload_lb } => {
+            if !payload_lb.is_finite() || payload_lb < 0.0 {
+                anyhow::bail!("--payload-lb must be a finite mass ≥ 0, got {payload_lb}");
+            }
+            let mut arm = softctl_plant::king_louie::KingLouie::default();
+            arm.set_payload(payload_lb * softctl_plant::units::KG_PER_LB);
+            let mut text = String::new();
+            arm.write_urdf(&mut text)?;
+            print!("{text}");
         }
     }
     Ok(())
