@@ -1,1 +1,2 @@
+//! Muscle identification benchmark (placeholder until written).
 fn main() {}

@@ -466,8 +466,10 @@ mod tests {
             s.validate(),
             Err(AdaptError::InvalidSetting { name: "dt", .. })
         ));
-        let mut s = PidSettings::default();
-        s.output_min = 20.0;
+        let s = PidSettings {
+            output_min: 20.0,
+            ..PidSettings::default()
+        };
         assert!(Pid::new(s).is_err());
     }
 }

@@ -368,7 +368,10 @@ pub mod test_functions {
     /// `Σ 100 (x_{i+1} − x_i²)² + (1 − x_i)²`; minimum 0 at `(1, …, 1)`.
     pub fn rosenbrock<const D: usize>(x: &[f64; D]) -> f64 {
         (0..D.saturating_sub(1))
-            .map(|i| 100.0 * (x[i + 1] - x[i] * x[i]).powi(2) + (1.0 - x[i]).powi(2))
+            .map(|i| {
+                let (a, b) = (x[i + 1] - x[i] * x[i], 1.0 - x[i]);
+                100.0 * a * a + b * b
+            })
             .sum()
     }
 
