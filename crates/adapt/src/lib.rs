@@ -5,5 +5,6 @@ pub mod error;
 pub mod identify;
 pub mod pid;
 pub mod pso;
+pub mod regressor;
 
 pub use error::{AdaptError, StepStatus};

@@ -33,10 +33,10 @@
 //! ```
 //! use softctl_adapt::pso::{Bounds, PsoSettings, Swarm};
 //! let sphere = |x: &[f64; 2]| x[0] * x[0] + x[1] * x[1];
-//! let settings = PsoSettings { iterations: 60, ..PsoSettings::constriction() };
+//! let settings = PsoSettings { iterations: 100, ..PsoSettings::constriction() };
 //! let bounds = Bounds::uniform(-5.0, 5.0);
 //! let best = Swarm::<30, 2>::run(settings, bounds, sphere).unwrap();
-//! assert!(best.fitness < 1e-8);
+//! assert!(best.fitness < 1e-8, "{best:?}");
 //! ```
 
 use crate::error::{require, AdaptError};
