@@ -269,7 +269,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     fn try_append(&mut self, c: usize, upper: bool, lam: f64) -> bool {
         let k = self.n_active;
         let dnew = self.factor_row(c);
-        if k >= self.n || !(dnew >= self.settings.singular_tol) {
+        if k >= self.n || dnew.is_nan() || dnew < self.settings.singular_tol {
             return false;
         }
         self.l[k][..k].copy_from_slice(&self.srow[..k]);
@@ -483,6 +483,72 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         }
     }
 
+    /// One step of iterative refinement of `(z, λ)` on the final working set, with
+    /// residuals taken in the QP's own variables: `z` from `w − v` loses digits when
+    /// `f` is large next to `H` (a stiff soft-constraint penalty), and this restores
+    /// them at the cost of about one iteration. Uses the existing factors only.
+    fn refine(&mut self, qp: &DenseQp<NZ, NM>) {
+        let (n, k, s) = (self.n, self.n_active, self.obj_scale);
+        // r1 = s(H z + f) + Σ μ a, with μ = λ / ‖row‖.
+        let mut r1 = [0.0; NZ];
+        for i in 0..n {
+            r1[i] = s * (dot(&qp.h[i][..n], &self.z[..n]) + qp.f[i]);
+        }
+        for i in 0..k {
+            let c = self.ws[i];
+            if c < NZ {
+                r1[c] += self.lam[i] / self.rn[c];
+            } else {
+                let g = c - NZ;
+                axpy(self.lam[i] / self.mn[g], &qp.a[g][..n], &mut r1[..n]);
+            }
+        }
+        // t = R⁻ᵀ r1.
+        let mut t = [0.0; NZ];
+        for i in 0..n {
+            axpy(self.rn[i] * r1[i], &self.rs[i][i..n], &mut t[i..n]);
+        }
+        // K δλ = −(r2 / ‖row‖ + M_W t), r2 = b − a·z on the active side.
+        for i in 0..k {
+            let c = self.ws[i];
+            let (b, az, nrm) = if c < NZ {
+                let b = if self.upper[i] { qp.ub[c] } else { qp.lb[c] };
+                (b, self.z[c], self.rn[c])
+            } else {
+                let g = c - NZ;
+                let b = if self.upper[i] { qp.bu[g] } else { qp.bl[g] };
+                (b, dot(&qp.a[g][..n], &self.z[..n]), self.mn[g])
+            };
+            let mut y = -((b - az) / nrm + self.row_dot(c, &t));
+            for j in 0..i {
+                y -= self.l[i][j] * self.fwd[j];
+            }
+            self.fwd[i] = y;
+        }
+        self.reuse = 0;
+        for i in (0..k).rev() {
+            let mut x = self.fwd[i] / self.dg[i];
+            for j in i + 1..k {
+                x -= self.l[j][i] * self.lam_star[j];
+            }
+            self.lam_star[i] = x;
+        }
+        // δz = −R⁻¹ (t + M_Wᵀ δλ).
+        for i in 0..k {
+            let c = self.ws[i];
+            let a = self.lam_star[i];
+            if c < NZ {
+                axpy(a, &self.rs[c][c..n], &mut t[c..n]);
+            } else {
+                axpy(a, &self.ms[c - NZ][..n], &mut t[..n]);
+            }
+            self.lam[i] += a;
+        }
+        for i in 0..n {
+            self.z[i] -= self.rn[i] * dot(&self.rs[i][i..n], &t[i..n]);
+        }
+    }
+
     fn multipliers(&mut self) {
         self.y_s.fill(0.0);
         self.y_g.fill(0.0);
@@ -556,7 +622,7 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
             for k in 0..j {
                 d -= self.l[j][k] * self.l[j][k];
             }
-            if !(d > 0.0) {
+            if d.is_nan() || d <= 0.0 {
                 return Err(MpcError::NotPositiveDefinite);
             }
             let djj = libm::sqrt(d);
@@ -710,6 +776,9 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
             self.y_g.fill(0.0);
         } else {
             self.primal_solution();
+            if self.n_active > 0 {
+                self.refine(qp);
+            }
             self.multipliers();
         }
         SolveInfo { status, iterations }
@@ -735,22 +804,7 @@ fn axpy(a: f64, x: &[f64], y: &mut [f64]) {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-
-    /// A small deterministic generator for test problems (SplitMix64).
-    pub(crate) struct Rng(pub u64);
-    impl Rng {
-        pub(crate) fn next_u64(&mut self) -> u64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            z ^ (z >> 31)
-        }
-        /// Uniform in [lo, hi).
-        pub(crate) fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
-            lo + (hi - lo) * ((self.next_u64() >> 11) as f64 / (1u64 << 53) as f64)
-        }
-    }
+    use crate::testutil::Rng;
 
     /// A random strictly convex QP with `n` variables and `m` rows whose bounds cut
     /// through the unconstrained minimiser (so constraints are active) but contain a
@@ -778,7 +832,8 @@ pub(crate) mod tests {
             qp.f[i] = rng.uniform(-3.0, 3.0);
         }
         // A feasible point z0 in [-1, 1]; bounds around it.
-        let z0: [f64; NZ] = core::array::from_fn(|i| if i < n { rng.uniform(-0.5, 0.5) } else { 0.0 });
+        let z0: [f64; NZ] =
+            core::array::from_fn(|i| if i < n { rng.uniform(-0.5, 0.5) } else { 0.0 });
         for i in 0..n {
             qp.lb[i] = z0[i] - rng.uniform(0.0, 1.0);
             qp.ub[i] = z0[i] + rng.uniform(0.0, 1.0);
@@ -915,8 +970,10 @@ pub(crate) mod tests {
     fn iteration_cap_returns_clipped_iterate() {
         let mut rng = Rng(99);
         let qp = random_qp::<10, 10>(&mut rng, 10, 10);
-        let mut settings = ActiveSetSettings::default();
-        settings.max_iter = 1;
+        let settings = ActiveSetSettings {
+            max_iter: 1,
+            ..ActiveSetSettings::default()
+        };
         let mut s = ActiveSet::<10, 10>::new(settings);
         s.setup(&qp).unwrap();
         let info = s.solve(&qp);

@@ -2,11 +2,19 @@
 #![cfg_attr(not(feature = "std"), no_std)]
 
 pub mod active_set;
+pub mod condense;
 pub mod error;
+pub mod mpc;
+pub mod problem;
 pub mod qp;
 pub mod settings;
+#[cfg(test)]
+mod testutil;
 
 pub use active_set::ActiveSet;
+pub use condense::Condensed;
 pub use error::{MpcError, SolveInfo, SolveStatus};
+pub use mpc::{Mpc, Preview, StepResult};
+pub use problem::{Limits, LinearModel, Scaling, Weights};
 pub use qp::{DenseQp, KktResiduals, QpSolver};
 pub use settings::{ActiveSetSettings, MpcSettings};

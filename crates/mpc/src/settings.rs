@@ -57,7 +57,7 @@ impl ActiveSetSettings {
 }
 
 /// Controller settings that are not weights, limits or scales.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct MpcSettings {
     /// Control horizon `N_u` (1 ≤ `N_u` ≤ N): moves are free for the first `N_u`
@@ -65,15 +65,6 @@ pub struct MpcSettings {
     pub control_horizon: Option<usize>,
     /// Embedded solver settings (ignored by the Clarabel backend).
     pub solver: ActiveSetSettings,
-}
-
-impl Default for MpcSettings {
-    fn default() -> Self {
-        MpcSettings {
-            control_horizon: None,
-            solver: ActiveSetSettings::default(),
-        }
-    }
 }
 
 impl MpcSettings {
@@ -101,19 +92,27 @@ mod tests {
     #[test]
     fn defaults_validate_and_bad_values_are_named() {
         assert!(MpcSettings::default().validate(10).is_ok());
-        let mut s = MpcSettings::default();
-        s.control_horizon = Some(11);
-        assert!(s.validate(10).is_err());
-        s.control_horizon = Some(0);
-        assert!(s.validate(10).is_err());
-        let mut a = ActiveSetSettings::default();
-        a.primal_tol = f64::NAN;
+        for nc in [0, 11] {
+            let s = MpcSettings {
+                control_horizon: Some(nc),
+                ..MpcSettings::default()
+            };
+            assert!(s.validate(10).is_err());
+        }
+        let a = ActiveSetSettings {
+            primal_tol: f64::NAN,
+            ..ActiveSetSettings::default()
+        };
         assert_eq!(
             a.validate(),
-            Err(MpcError::InvalidSetting("primal_tol must be finite and > 0"))
+            Err(MpcError::InvalidSetting(
+                "primal_tol must be finite and > 0"
+            ))
         );
-        a = ActiveSetSettings::default();
-        a.max_iter = 0;
+        let a = ActiveSetSettings {
+            max_iter: 0,
+            ..ActiveSetSettings::default()
+        };
         assert!(a.validate().is_err());
     }
 }

@@ -1,0 +1,454 @@
+//! Condensing: the MPC problem over the horizon as one dense QP in the moves.
+//!
+//! With the free response `x^f_{k+1} = A x^f_k + d_k`, `x^f_0 = x₀`, the outputs are
+//! `y_k = C x^f_k + Σ_j Γ_{k,j} u_j` with the Markov parameters `G_i = C Aⁱ B`:
+//! `Γ_{k,j} = G_{k−1−j}` for a free move `j < N_u − 1`, and for the last free move,
+//! which is held to the end of the horizon, the sum `Σ_{i ≤ k−N_u} G_i`. The decision
+//! vector is `z = [ũ_0, …, ũ_{N_u−1}, ε̃]` in solver units (see [`Scaling`]), and half
+//! the cost of [`Weights`] becomes `½ zᵀ H z + fᵀ z` with
+//!
+//! ```text
+//! H = Γᵀ Q̄ Γ + R̄ + Dᵀ R̄_Δ D (+ ρ₂ on the slacks),
+//! f = Γᵀ Q̄ (y^f − s) − E₀ᵀ R_Δ u₋₁ (+ ρ/2 on the slacks),
+//! ```
+//!
+//! where `D` differences consecutive moves, `R̄` counts the held move `N − N_u + 1`
+//! times and `E₀` picks the first move. `H` and the constraint rows depend only on the
+//! model, weights and limits; a step recomputes the free response (`N` products with
+//! `A`), `f` and the bounds, in `O(N·N_u·NY·NU + N·NX²)` operations, and nothing else.
+//!
+//! Rows of the QP, in this order: rate limits `|ũ_j − ũ_{j−1}| ≤ δ̃` for
+//! `j = 1 … N_u−1` (inputs with a finite limit only), then soft output bounds for
+//! `k = 1 … N`, each bounded output contributing `y_k − ε ≤ y_max` and/or
+//! `y_k + ε ≥ y_min`. The first move's rate limit is folded into its simple bounds.
+
+use crate::error::MpcError;
+use crate::problem::{Limits, LinearModel, Scaling, Weights};
+use crate::qp::DenseQp;
+use nalgebra::{SMatrix, SVector};
+
+/// The condensed QP of one MPC problem, with everything needed to refresh it each step.
+#[derive(Clone, Debug)]
+pub struct Condensed<
+    const NX: usize,
+    const NU: usize,
+    const NY: usize,
+    const N: usize,
+    const NZ: usize,
+    const NM: usize,
+> {
+    /// `A` (state units are untouched by scaling).
+    a: SMatrix<f64, NX, NX>,
+    /// `B diag(input scale)`.
+    b: SMatrix<f64, NX, NU>,
+    /// `diag(output scale)⁻¹ C`.
+    c: SMatrix<f64, NY, NX>,
+    q: SMatrix<f64, NY, NY>,
+    q_terminal: SMatrix<f64, NY, NY>,
+    r: SMatrix<f64, NU, NU>,
+    r_delta: SMatrix<f64, NU, NU>,
+    u_min: SVector<f64, NU>,
+    u_max: SVector<f64, NU>,
+    du_max: SVector<f64, NU>,
+    y_min: SVector<f64, NY>,
+    y_max: SVector<f64, NY>,
+    soft_linear: f64,
+    soft_quadratic: f64,
+    scaling: Scaling<NU, NY>,
+    nc: usize,
+    /// Slack index (0-based among the slacks) of each output, `usize::MAX` if unbounded.
+    slack_of: [usize; NY],
+    ns: usize,
+    m_rate: usize,
+    markov: [SMatrix<f64, NY, NU>; N],
+    markov_sum: [SMatrix<f64, NY, NU>; N],
+    y_free: [SVector<f64, NY>; N],
+    /// The QP (`H`, `A` fixed between setups; `f` and bounds refreshed by `update`).
+    pub(crate) qp: DenseQp<NZ, NM>,
+}
+
+impl<
+        const NX: usize,
+        const NU: usize,
+        const NY: usize,
+        const N: usize,
+        const NZ: usize,
+        const NM: usize,
+    > Condensed<NX, NU, NY, N, NZ, NM>
+{
+    /// Condenses the problem with control horizon `nc` (`1 ≤ nc ≤ N`).
+    pub fn new(
+        model: &LinearModel<NX, NU, NY>,
+        weights: &Weights<NU, NY>,
+        limits: &Limits<NU, NY>,
+        scaling: &Scaling<NU, NY>,
+        nc: usize,
+    ) -> Result<Self, MpcError> {
+        const { assert!(N > 0 && NU > 0, "horizon and input count must be positive") };
+        let mut c = Condensed {
+            a: SMatrix::zeros(),
+            b: SMatrix::zeros(),
+            c: SMatrix::zeros(),
+            q: SMatrix::zeros(),
+            q_terminal: SMatrix::zeros(),
+            r: SMatrix::zeros(),
+            r_delta: SMatrix::zeros(),
+            u_min: SVector::zeros(),
+            u_max: SVector::zeros(),
+            du_max: SVector::zeros(),
+            y_min: SVector::zeros(),
+            y_max: SVector::zeros(),
+            soft_linear: 0.0,
+            soft_quadratic: 0.0,
+            scaling: *scaling,
+            nc,
+            slack_of: [usize::MAX; NY],
+            ns: 0,
+            m_rate: 0,
+            markov: [SMatrix::zeros(); N],
+            markov_sum: [SMatrix::zeros(); N],
+            y_free: [SVector::zeros(); N],
+            qp: DenseQp::new(),
+        };
+        c.set_all(model, weights, limits, scaling, nc)?;
+        Ok(c)
+    }
+
+    /// Replaces model, weights, limits, scaling and control horizon and rebuilds `H`
+    /// and `A` in place. On error nothing usable is left: call again with valid data.
+    pub fn set_all(
+        &mut self,
+        model: &LinearModel<NX, NU, NY>,
+        weights: &Weights<NU, NY>,
+        limits: &Limits<NU, NY>,
+        scaling: &Scaling<NU, NY>,
+        nc: usize,
+    ) -> Result<(), MpcError> {
+        if nc == 0 || nc > N {
+            return Err(MpcError::InvalidSetting(
+                "control_horizon must be between 1 and the prediction horizon",
+            ));
+        }
+        model.check()?;
+        weights.check()?;
+        limits.validate()?;
+        scaling.validate()?;
+        let (su, sy) = (&scaling.input, &scaling.output);
+        self.scaling = *scaling;
+        self.nc = nc;
+        // Weights and limits into solver units.
+        let scale2 = |m: &SMatrix<f64, NU, NU>| {
+            SMatrix::<f64, NU, NU>::from_fn(|i, j| su[i] * m[(i, j)] * su[j])
+        };
+        let scaley = |m: &SMatrix<f64, NY, NY>| {
+            SMatrix::<f64, NY, NY>::from_fn(|i, j| sy[i] * m[(i, j)] * sy[j])
+        };
+        self.q = scaley(&weights.q);
+        self.q_terminal = scaley(&weights.q_terminal.unwrap_or(weights.q));
+        self.r = scale2(&weights.r);
+        self.r_delta = scale2(&weights.r_delta);
+        self.u_min = limits.u_min.component_div(su);
+        self.u_max = limits.u_max.component_div(su);
+        self.du_max = limits.du_max.component_div(su);
+        self.y_min = limits.y_min.component_div(sy);
+        self.y_max = limits.y_max.component_div(sy);
+        self.soft_linear = limits.soft_linear;
+        self.soft_quadratic = limits.soft_quadratic;
+        // Slacks and row counts.
+        self.ns = 0;
+        let mut soft_rows_per_step = 0;
+        for j in 0..NY {
+            let (lo, hi) = (self.y_min[j].is_finite(), self.y_max[j].is_finite());
+            self.slack_of[j] = if lo || hi {
+                self.ns += 1;
+                self.ns - 1
+            } else {
+                usize::MAX
+            };
+            soft_rows_per_step += lo as usize + hi as usize;
+        }
+        self.m_rate = (nc - 1) * self.du_max.iter().filter(|d| d.is_finite()).count();
+        let n = NU * nc + self.ns;
+        let m = self.m_rate + N * soft_rows_per_step;
+        if n > NZ {
+            return Err(MpcError::DecisionCapacity {
+                needed: n,
+                capacity: NZ,
+            });
+        }
+        if m > NM {
+            return Err(MpcError::ConstraintCapacity {
+                needed: m,
+                capacity: NM,
+            });
+        }
+        self.qp.n = n;
+        self.qp.m = m;
+        self.set_model(model)
+    }
+
+    /// Replaces the model (same weights, limits and scaling) and rebuilds `H` and `A`.
+    pub fn set_model(&mut self, model: &LinearModel<NX, NU, NY>) -> Result<(), MpcError> {
+        model.check()?;
+        let (su, sy) = (&self.scaling.input, &self.scaling.output);
+        self.a = model.a;
+        self.b = SMatrix::from_fn(|i, j| model.b[(i, j)] * su[j]);
+        self.c = SMatrix::from_fn(|i, j| model.c[(i, j)] / sy[i]);
+        // Markov parameters and their running sums.
+        let mut apb = self.b;
+        let mut sum = SMatrix::<f64, NY, NU>::zeros();
+        for i in 0..N {
+            self.markov[i] = self.c * apb;
+            sum += self.markov[i];
+            self.markov_sum[i] = sum;
+            apb = self.a * apb;
+        }
+        self.build_hessian();
+        self.build_rows();
+        Ok(())
+    }
+
+    /// `Γ_{kk+1, jj}` (output at step `kk + 1`, decision block `jj`), `None` if zero.
+    #[inline]
+    fn gamma(&self, kk: usize, jj: usize) -> Option<&SMatrix<f64, NY, NU>> {
+        if kk < jj {
+            None
+        } else if jj + 1 == self.nc {
+            Some(&self.markov_sum[kk - jj])
+        } else {
+            Some(&self.markov[kk - jj])
+        }
+    }
+
+    fn q_at(&self, kk: usize) -> &SMatrix<f64, NY, NY> {
+        if kk + 1 == N {
+            &self.q_terminal
+        } else {
+            &self.q
+        }
+    }
+
+    fn build_hessian(&mut self) {
+        let (n, nc) = (self.qp.n, self.nc);
+        for row in self.qp.h.iter_mut().take(n) {
+            row[..n].fill(0.0);
+        }
+        for kk in 0..N {
+            let q = *self.q_at(kk);
+            for ii in 0..nc.min(kk + 1) {
+                let qg = q * self.gamma(kk, ii).expect("ii ≤ kk");
+                for jj in 0..=ii {
+                    let blk = self.gamma(kk, jj).expect("jj ≤ kk").transpose() * qg;
+                    for a in 0..NU {
+                        for b in 0..NU {
+                            self.qp.h[jj * NU + a][ii * NU + b] += blk[(a, b)];
+                        }
+                    }
+                }
+            }
+        }
+        for jj in 0..nc {
+            let last = jj + 1 == nc;
+            let r_mult = if last { (N - nc + 1) as f64 } else { 1.0 };
+            let rd_mult = if last { 1.0 } else { 2.0 };
+            for a in 0..NU {
+                for b in 0..NU {
+                    self.qp.h[jj * NU + a][jj * NU + b] +=
+                        r_mult * self.r[(a, b)] + rd_mult * self.r_delta[(a, b)];
+                    if !last {
+                        // Coupling of Δu_{jj+1} = u_{jj+1} − u_jj (upper block only).
+                        self.qp.h[jj * NU + a][(jj + 1) * NU + b] -= self.r_delta[(a, b)];
+                    }
+                }
+            }
+        }
+        for j in 0..NY {
+            let s = self.slack_of[j];
+            if s != usize::MAX {
+                let i = NU * nc + s;
+                let sy = self.scaling.output[j];
+                self.qp.h[i][i] = self.soft_quadratic * sy * sy;
+            }
+        }
+        // Mirror the upper triangle.
+        for i in 0..n {
+            for j in 0..i {
+                self.qp.h[i][j] = self.qp.h[j][i];
+            }
+        }
+    }
+
+    fn build_rows(&mut self) {
+        let (n, nc) = (self.qp.n, self.nc);
+        for row in self.qp.a.iter_mut().take(self.qp.m) {
+            row[..n].fill(0.0);
+        }
+        // Constant simple bounds (the first move's are refreshed each step).
+        for jj in 0..nc {
+            for a in 0..NU {
+                self.qp.lb[jj * NU + a] = self.u_min[a];
+                self.qp.ub[jj * NU + a] = self.u_max[a];
+            }
+        }
+        for s in 0..self.ns {
+            self.qp.lb[NU * nc + s] = 0.0;
+            self.qp.ub[NU * nc + s] = f64::INFINITY;
+        }
+        // Rate rows.
+        let mut r = 0;
+        for jj in 1..nc {
+            for a in 0..NU {
+                if self.du_max[a].is_finite() {
+                    self.qp.a[r][jj * NU + a] = 1.0;
+                    self.qp.a[r][(jj - 1) * NU + a] = -1.0;
+                    self.qp.bl[r] = -self.du_max[a];
+                    self.qp.bu[r] = self.du_max[a];
+                    r += 1;
+                }
+            }
+        }
+        // Soft output rows (bounds set per step).
+        for kk in 0..N {
+            for j in 0..NY {
+                for (finite, eps_sign) in [
+                    (self.y_max[j].is_finite(), -1.0),
+                    (self.y_min[j].is_finite(), 1.0),
+                ] {
+                    if !finite {
+                        continue;
+                    }
+                    for jj in 0..nc.min(kk + 1) {
+                        let g = *self.gamma(kk, jj).expect("jj ≤ kk");
+                        for a in 0..NU {
+                            self.qp.a[r][jj * NU + a] = g[(j, a)];
+                        }
+                    }
+                    self.qp.a[r][NU * nc + self.slack_of[j]] = eps_sign;
+                    r += 1;
+                }
+            }
+        }
+        debug_assert_eq!(r, self.qp.m);
+    }
+
+    /// Refreshes `f` and the bounds for one step. All inputs are physical and finite.
+    pub fn update(
+        &mut self,
+        x0: &SVector<f64, NX>,
+        u_prev: &SVector<f64, NU>,
+        setpoint: impl Fn(usize) -> SVector<f64, NY>,
+        disturbance: impl Fn(usize) -> SVector<f64, NX>,
+    ) {
+        let nc = self.nc;
+        let sy = self.scaling.output;
+        // Free response.
+        let mut x = *x0;
+        for kk in 0..N {
+            x = self.a * x + disturbance(kk);
+            self.y_free[kk] = self.c * x;
+        }
+        // Linear term.
+        self.qp.f[..self.qp.n].fill(0.0);
+        for kk in 0..N {
+            let e = self.q_at(kk) * (self.y_free[kk] - setpoint(kk).component_div(&sy));
+            for jj in 0..nc.min(kk + 1) {
+                let fj = self.gamma(kk, jj).expect("jj ≤ kk").tr_mul(&e);
+                for a in 0..NU {
+                    self.qp.f[jj * NU + a] += fj[a];
+                }
+            }
+        }
+        let up = u_prev.component_div(&self.scaling.input);
+        let rd = self.r_delta * up;
+        for a in 0..NU {
+            self.qp.f[a] -= rd[a];
+            // First move: box ∩ rate window (box alone if they do not meet).
+            let lo = self.u_min[a].max(up[a] - self.du_max[a]);
+            let hi = self.u_max[a].min(up[a] + self.du_max[a]);
+            if lo <= hi {
+                self.qp.lb[a] = lo;
+                self.qp.ub[a] = hi;
+            } else {
+                self.qp.lb[a] = self.u_min[a];
+                self.qp.ub[a] = self.u_max[a];
+            }
+        }
+        for j in 0..NY {
+            let s = self.slack_of[j];
+            if s != usize::MAX {
+                self.qp.f[NU * nc + s] = 0.5 * self.soft_linear * sy[j];
+            }
+        }
+        // Soft output rows.
+        let mut r = self.m_rate;
+        for kk in 0..N {
+            for j in 0..NY {
+                if self.y_max[j].is_finite() {
+                    self.qp.bl[r] = f64::NEG_INFINITY;
+                    self.qp.bu[r] = self.y_max[j] - self.y_free[kk][j];
+                    r += 1;
+                }
+                if self.y_min[j].is_finite() {
+                    self.qp.bl[r] = self.y_min[j] - self.y_free[kk][j];
+                    self.qp.bu[r] = f64::INFINITY;
+                    r += 1;
+                }
+            }
+        }
+    }
+
+    /// The QP as last built and updated.
+    pub fn qp(&self) -> &DenseQp<NZ, NM> {
+        &self.qp
+    }
+
+    /// Control horizon `N_u`.
+    pub fn control_horizon(&self) -> usize {
+        self.nc
+    }
+
+    /// Number of slack variables (bounded outputs).
+    pub fn slack_count(&self) -> usize {
+        self.ns
+    }
+
+    /// The physical move `u_k` (`k < N`) encoded in decision vector `z`.
+    pub fn input_at(&self, z: &[f64; NZ], k: usize) -> SVector<f64, NU> {
+        let jj = k.min(self.nc - 1);
+        SVector::from_fn(|a, _| z[jj * NU + a] * self.scaling.input[a])
+    }
+
+    /// Clips the first move in `z` into its simple bounds (box ∩ rate window) and
+    /// returns it in physical units; non-finite entries go to the nearest finite bound
+    /// or, failing that, to `fallback`.
+    pub fn clipped_first_move(
+        &self,
+        z: &[f64; NZ],
+        fallback: &SVector<f64, NU>,
+    ) -> SVector<f64, NU> {
+        SVector::from_fn(|a, _| {
+            let (lo, hi) = (self.qp.lb[a], self.qp.ub[a]);
+            let mut v = z[a];
+            if !v.is_finite() {
+                v = fallback[a] / self.scaling.input[a];
+            }
+            v = v.max(lo).min(hi);
+            if !v.is_finite() {
+                v = if lo.is_finite() { lo } else { hi };
+            }
+            v * self.scaling.input[a]
+        })
+    }
+
+    /// The predicted output `y_k` (`1 ≤ k ≤ N`, physical) for decision vector `z`,
+    /// using the free response of the last update.
+    pub fn predicted_output(&self, z: &[f64; NZ], k: usize) -> SVector<f64, NY> {
+        let kk = k - 1;
+        let mut y = self.y_free[kk];
+        for jj in 0..self.nc.min(kk + 1) {
+            let u = SVector::<f64, NU>::from_fn(|a, _| z[jj * NU + a]);
+            y += self.gamma(kk, jj).expect("jj ≤ kk") * u;
+        }
+        y.component_mul(&self.scaling.output)
+    }
+}
