@@ -7,5 +7,6 @@ pub mod mrac;
 pub mod pid;
 pub mod pso;
 pub mod regressor;
+pub mod rls;
 
 pub use error::{AdaptError, StepStatus};

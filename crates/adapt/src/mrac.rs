@@ -595,11 +595,7 @@ mod tests {
             assert!(!out.adapting[0]);
             assert_eq!(*m.theta(), theta, "error {e}°: θ must not move");
         }
-        let out = m.step(
-            &Vector1::new(-PAPER_DEADBAND),
-            &Vector1::new(0.0),
-            &phi,
-        );
+        let out = m.step(&Vector1::new(-PAPER_DEADBAND), &Vector1::new(0.0), &phi);
         assert!(
             out.adapting[0] && *m.theta() != theta,
             "|q_err| = 1° adapts"
