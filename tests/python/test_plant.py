@@ -1,0 +1,73 @@
+"""End-to-end tests of the softctl Python wheel against closed forms and the Rust core."""
+
+import math
+
+import numpy as np
+import pytest
+
+import softctl
+
+
+def test_carr_check_values_and_round_trip():
+    lengths = softctl.carr_lengths([0.2, 0.0]) * 1000.0
+    np.testing.assert_allclose(lengths, [541.58, 541.58, 571.36, 571.36], atol=0.005)
+    theta = np.array([0.13, -0.21])
+    np.testing.assert_allclose(softctl.carr_angles(softctl.carr_lengths(theta)), theta, atol=1e-9)
+
+
+def test_zoh_matches_the_double_integrator_closed_form():
+    h = 0.3
+    ad, bd, dd = softctl.zoh([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], [0.0, -9.81], h)
+    np.testing.assert_allclose(ad, [[1.0, h], [0.0, 1.0]], atol=1e-12)
+    np.testing.assert_allclose(bd[:, 0], [h * h / 2, h], atol=1e-12)
+    np.testing.assert_allclose(dd, [-9.81 * h * h / 2, -9.81 * h], atol=1e-12)
+
+
+def test_grub_paper_form_reproduces_the_derivative():
+    g = softctl.Grub()
+    assert abs(g.inertia - 0.1) < 0.005
+    x = np.array([0.1, 0.2, 5 * softctl.PA_PER_PSI, 3 * softctl.PA_PER_PSI])
+    u = np.array([7 * softctl.PA_PER_PSI, 2 * softctl.PA_PER_PSI])
+    a, b, d = g.paper_form(x)
+    np.testing.assert_allclose(a @ x + b @ u + d, g.derivative(x, u), rtol=1e-12)
+
+
+def test_king_louie_payload_adds_m_j_transpose_j():
+    arm = softctl.KingLouie()
+    q = np.array([0.3, -0.5, 0.8, 0.2])
+    m0 = arm.mass_matrix(q)
+    arm.payload_kg = 3 * softctl.KG_PER_LB
+    m1 = arm.mass_matrix(q)
+    # Finite-difference Jacobian of the end effector, independent of the Rust Jacobian.
+    eps = 1e-6
+    jac = np.column_stack(
+        [(arm.end_effector(q + eps * e) - arm.end_effector(q - eps * e)) / (2 * eps) for e in np.eye(4)]
+    )
+    np.testing.assert_allclose(m1 - m0, arm.payload_kg * jac.T @ jac, atol=1e-8)
+    assert "<robot name=\"king_louie\">" in arm.urdf()
+
+
+def test_default_run_tracks_its_steps():
+    r = softctl.run_default(seed=3)
+    assert r["q"].shape == r["t"].shape == r["q_goal"].shape
+    assert r["u"].shape == (len(r["t"]), 2)
+    assert r["goal_error_deg"] < 0.5
+    assert math.isfinite(r["rms_deg"])
+
+
+@pytest.mark.parametrize(
+    "call, exc, words",
+    [
+        (lambda: softctl.carr_lengths([0.1, 0.2, 0.3]), ValueError, "theta must have shape (2,)"),
+        (lambda: softctl.carr_lengths([float("nan"), 0.0]), ValueError, "theta must be finite"),
+        (lambda: softctl.carr_angles([0.5, -1.0, 0.5, 0.5]), ValueError, "lengths"),
+        (lambda: softctl.Grub(payload_kg=-1.0), ValueError, "payload_kg"),
+        (lambda: softctl.Grub().simulate([0, 0, 0, 0], [0, 0], duration=0.0), ValueError, "duration"),
+        (lambda: softctl.zoh([[1.0, 2.0, 3.0]], [[1.0]], [0.0], 0.1), ValueError, "a"),
+        (lambda: softctl.carr_lengths("abc"), TypeError, "theta must be an array of floats"),
+    ],
+)
+def test_bad_arguments_raise_clear_python_errors(call, exc, words):
+    with pytest.raises(exc) as info:
+        call()
+    assert words in str(info.value)
