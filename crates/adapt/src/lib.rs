@@ -3,6 +3,7 @@
 
 pub mod error;
 pub mod identify;
+pub mod ilc;
 pub mod mrac;
 pub mod pid;
 pub mod pso;
