@@ -5,6 +5,7 @@ pub mod active_set;
 #[cfg(feature = "clarabel")]
 pub mod clarabel_backend;
 pub mod condense;
+pub mod coupling_torque;
 pub mod error;
 pub mod mpc;
 pub mod problem;
@@ -16,6 +17,7 @@ mod testutil;
 
 pub use active_set::ActiveSet;
 pub use condense::Condensed;
+pub use coupling_torque::{CoupledStep, CouplingTorqueMpc};
 pub use error::{MpcError, SolveInfo, SolveStatus};
 pub use mpc::{Mpc, Preview, StepResult};
 pub use problem::{Limits, LinearModel, Scaling, Weights};
