@@ -500,11 +500,15 @@ mod tests {
             .fold(0.0, f64::max)
     }
 
-    /// The budget that recovers Table 2 within 1 %: constriction coefficients, 50 × 150.
+    /// The budget that recovers Table 2 within 1 %: constriction coefficients, 50 × 300.
+    /// (The lower pair's heavily damped model is the hard one: scaling all three
+    /// parameters together changes its 0.05 Hz response little, a long narrow valley
+    /// that 150 iterations leave at 0.5–15 % depending on the seed; 300 reach < 0.5 %
+    /// for seeds 0–4. The single model needs only 150.)
     fn accurate() -> IdentifySettings {
         IdentifySettings {
             pso: PsoSettings {
-                iterations: 150,
+                iterations: 300,
                 seed: 3,
                 ..PsoSettings::constriction()
             },
