@@ -1,6 +1,7 @@
 //! The built-in default run: the Grub with paper A's 3 lb tip mass following a step
 //! sequence under a PID on the chamber pressure difference.
 
+use crate::log::{LogError, McapLog};
 use crate::metrics::{step_metrics, StepMetrics};
 use crate::reference::StepSequence;
 use crate::runner::{run, LoopTiming};
@@ -9,6 +10,7 @@ use softctl_adapt::pid::{AntiWindup, IsaGains, Pid, PidSettings};
 use softctl_plant::grub::Grub;
 use softctl_plant::noise::SensorNoise;
 use softctl_plant::units::{deg_to_rad, PA_PER_PSI};
+use std::path::{Path, PathBuf};
 
 /// The result of [`run_grub_pid`].
 #[derive(Clone, Debug)]
@@ -17,12 +19,60 @@ pub struct GrubRun {
     pub t: Vec<f64>,
     /// Goal angle at each tick, rad.
     pub q_goal: Vec<f64>,
-    /// Measured angle at each tick, rad.
+    /// True angle at each tick, rad.
     pub q: Vec<f64>,
+    /// True state `[q̇, q, p⁺, p⁻]` at each tick.
+    pub x: Vec<[f64; 4]>,
+    /// Measured (noisy) angle at each tick, rad.
+    pub y: Vec<f64>,
     /// Commanded pressures at each tick, Pa.
     pub u: Vec<[f64; 2]>,
     /// Paper A's metrics (angles in rad, times in s).
     pub metrics: StepMetrics,
+}
+
+impl GrubRun {
+    /// Writes the run as an MCAP log: `/grub/state`, `/grub/measurement`,
+    /// `/grub/reference` and `/grub/input`, one message per control tick.
+    pub fn write_mcap(&self, path: impl AsRef<Path>) -> Result<PathBuf, LogError> {
+        let mut log = McapLog::create(path)?;
+        let state = log.channel(
+            "/grub/state",
+            "softctl.GrubState",
+            &[
+                ("qd_rad_s", "joint velocity, rad/s"),
+                ("q_rad", "joint angle, rad (0 = upright)"),
+                ("p_plus_pa", "+ chamber pressure, Pa gauge"),
+                ("p_minus_pa", "− chamber pressure, Pa gauge"),
+            ],
+        )?;
+        let meas = log.channel(
+            "/grub/measurement",
+            "softctl.JointMeasurement",
+            &[("q_rad", "measured angle, rad")],
+        )?;
+        let reference = log.channel(
+            "/grub/reference",
+            "softctl.JointGoal",
+            &[("q_goal_rad", "goal angle, rad")],
+        )?;
+        let input = log.channel(
+            "/grub/input",
+            "softctl.ChamberCommand",
+            &[
+                ("p_plus_des_pa", "commanded + pressure, Pa gauge"),
+                ("p_minus_des_pa", "commanded − pressure, Pa gauge"),
+            ],
+        )?;
+        for k in 0..self.t.len() {
+            let t = self.t[k];
+            log.write(state, t, &self.x[k])?;
+            log.write(meas, t, &[self.y[k]])?;
+            log.write(reference, t, &[self.q_goal[k]])?;
+            log.write(input, t, &self.u[k])?;
+        }
+        log.finish()
+    }
 }
 
 /// Mean chamber pressure around which the pressure difference acts, Pa (assumed:
@@ -72,6 +122,8 @@ pub fn run_grub_pid(seed: u64) -> GrubRun {
         t: Vec::new(),
         q_goal: Vec::new(),
         q: Vec::new(),
+        x: Vec::new(),
+        y: Vec::new(),
         u: Vec::new(),
         metrics: step_metrics(&[], &[], 1.0),
     };
@@ -88,6 +140,8 @@ pub fn run_grub_pid(seed: u64) -> GrubRun {
             out.t.push(tick.t);
             out.q_goal.push(goals.at(tick.t));
             out.q.push(tick.x[1]);
+            out.x.push([tick.x[0], tick.x[1], tick.x[2], tick.x[3]]);
+            out.y.push(tick.y[0]);
             out.u.push([tick.u[0], tick.u[1]]);
         },
     );

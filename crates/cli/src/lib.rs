@@ -3,6 +3,7 @@
 //! binary is a thin command-line layer over this library.
 
 pub mod grub_demo;
+pub mod log;
 pub mod metrics;
 pub mod reference;
 pub mod runner;

@@ -21,6 +21,9 @@ enum Command {
         /// Seed of the sensor noise.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Where to write the MCAP log.
+        #[arg(long, default_value = "runs/default.mcap")]
+        out: std::path::PathBuf,
     },
     /// Print the King Louie arm as URDF (for Foxglove, RViz and other tools).
     Urdf {
@@ -34,7 +37,7 @@ fn main() -> std::process::ExitCode {
     match real_main() {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("softctl: error: {e:#}");
+            eprintln!("softctl: error: {e}");
             std::process::ExitCode::FAILURE
         }
     }
@@ -42,9 +45,14 @@ fn main() -> std::process::ExitCode {
 
 fn real_main() -> Result<()> {
     let cli = Cli::parse();
-    match cli.command.unwrap_or(Command::Run { seed: 1 }) {
-        Command::Run { seed } => {
+    let default = Command::Run {
+        seed: 1,
+        out: "runs/default.mcap".into(),
+    };
+    match cli.command.unwrap_or(default) {
+        Command::Run { seed, out } => {
             let r = run_grub_pid(seed);
+            let path = r.write_mcap(&out)?;
             println!("Grub, 3 lb tip mass, PID on the chamber pressure difference");
             println!(
                 "{:>8} {:>10} {:>10} {:>10} {:>10}",
@@ -68,6 +76,10 @@ fn real_main() -> Result<()> {
                 rad_to_deg(m.rms),
                 rad_to_deg(m.goal_error),
                 m.rise_time
+            );
+            println!(
+                "log: {} (open in Foxglove, or read with the mcap Python package)",
+                path.display()
             );
         }
         Command::Urdf { payload_lb } => {

@@ -1,0 +1,286 @@
+//! MCAP logs of closed-loop runs, readable in Foxglove and from Python.
+//!
+//! Each topic carries JSON objects of named numbers (`{"t": 1.25, "q": 0.1, …}`)
+//! described by a JSON Schema, the encoding Foxglove plots directly. Log time is the
+//! run's simulated time in nanoseconds. [`read_topic`] reads a topic back, for review
+//! and tests.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+/// Why writing or reading a log failed.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    /// The file could not be created, opened or read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// The MCAP layer refused a record or the file is not valid MCAP.
+    #[error("{path}: MCAP: {source}")]
+    Mcap {
+        /// The file.
+        path: PathBuf,
+        /// The underlying error.
+        source: mcap::McapError,
+    },
+    /// A message was not the JSON object of numbers this module writes.
+    #[error("{path}: topic {topic}: message {index} is not a JSON object of numbers")]
+    Message {
+        /// The file.
+        path: PathBuf,
+        /// The topic.
+        topic: String,
+        /// Index of the message within the topic.
+        index: usize,
+    },
+    /// A message's field list does not match its channel's.
+    #[error("topic {topic}: {got} values for {expected} fields")]
+    FieldCount {
+        /// The topic.
+        topic: String,
+        /// Fields of the channel.
+        expected: usize,
+        /// Values given.
+        got: usize,
+    },
+}
+
+/// A channel of a [`McapLog`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Channel(usize);
+
+struct ChannelInfo {
+    id: u16,
+    topic: String,
+    fields: Vec<String>,
+    sequence: u32,
+}
+
+/// An MCAP file being written.
+pub struct McapLog {
+    path: PathBuf,
+    writer: mcap::Writer<BufWriter<File>>,
+    channels: Vec<ChannelInfo>,
+    buffer: String,
+}
+
+impl McapLog {
+    /// Creates (or truncates) the file at `path`, creating its parent folders.
+    pub fn create(path: impl AsRef<Path>) -> Result<Self, LogError> {
+        let path = path.as_ref().to_path_buf();
+        let io = |source| LogError::Io {
+            path: path.clone(),
+            source,
+        };
+        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).map_err(io)?;
+        }
+        let file = File::create(&path).map_err(io)?;
+        let writer = mcap::WriteOptions::new()
+            .profile("")
+            .create(BufWriter::new(file))
+            .map_err(|source| LogError::Mcap {
+                path: path.clone(),
+                source,
+            })?;
+        Ok(McapLog {
+            path,
+            writer,
+            channels: Vec::new(),
+            buffer: String::new(),
+        })
+    }
+
+    fn mcap_err(&self, source: mcap::McapError) -> LogError {
+        LogError::Mcap {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    /// Adds a topic whose messages hold the numbers `fields` (each documented by the
+    /// matching entry of `descriptions`, e.g. its unit), under the schema `schema_name`.
+    pub fn channel(
+        &mut self,
+        topic: &str,
+        schema_name: &str,
+        fields: &[(&str, &str)],
+    ) -> Result<Channel, LogError> {
+        let properties: serde_json::Map<String, serde_json::Value> = fields
+            .iter()
+            .map(|(name, description)| {
+                (
+                    (*name).to_string(),
+                    serde_json::json!({ "type": "number", "description": description }),
+                )
+            })
+            .collect();
+        let schema = serde_json::json!({
+            "title": schema_name,
+            "type": "object",
+            "properties": properties,
+        });
+        let schema_id = self
+            .writer
+            .add_schema(schema_name, "jsonschema", schema.to_string().as_bytes())
+            .map_err(|e| self.mcap_err(e))?;
+        let id = self
+            .writer
+            .add_channel(schema_id, topic, "json", &BTreeMap::new())
+            .map_err(|e| self.mcap_err(e))?;
+        self.channels.push(ChannelInfo {
+            id,
+            topic: topic.to_string(),
+            fields: fields.iter().map(|(n, _)| (*n).to_string()).collect(),
+            sequence: 0,
+        });
+        Ok(Channel(self.channels.len() - 1))
+    }
+
+    /// Writes one message at simulated time `t` (s): `values` in the channel's field
+    /// order. Non-finite values are written as JSON `null`.
+    pub fn write(&mut self, channel: Channel, t: f64, values: &[f64]) -> Result<(), LogError> {
+        use std::fmt::Write;
+        let info = &mut self.channels[channel.0];
+        if values.len() != info.fields.len() {
+            return Err(LogError::FieldCount {
+                topic: info.topic.clone(),
+                expected: info.fields.len(),
+                got: values.len(),
+            });
+        }
+        self.buffer.clear();
+        self.buffer.push('{');
+        for (k, (name, v)) in info.fields.iter().zip(values).enumerate() {
+            if k > 0 {
+                self.buffer.push(',');
+            }
+            // Field names are the caller's identifiers; Debug quotes and escapes them.
+            if v.is_finite() {
+                let _ = write!(self.buffer, "{name:?}:{v:?}");
+            } else {
+                let _ = write!(self.buffer, "{name:?}:null");
+            }
+        }
+        self.buffer.push('}');
+        let log_time = (t.max(0.0) * 1e9).round() as u64;
+        let header = mcap::records::MessageHeader {
+            channel_id: info.id,
+            sequence: info.sequence,
+            log_time,
+            publish_time: log_time,
+        };
+        info.sequence = info.sequence.wrapping_add(1);
+        let result = self
+            .writer
+            .write_to_known_channel(&header, self.buffer.as_bytes());
+        result.map_err(|e| self.mcap_err(e))
+    }
+
+    /// Writes the summary and closes the file.
+    pub fn finish(mut self) -> Result<PathBuf, LogError> {
+        self.writer.finish().map_err(|e| self.mcap_err(e))?;
+        Ok(self.path)
+    }
+}
+
+/// Reads every message of `topic` in `path`: `(t in s, field → value)` in log order
+/// (JSON `null` reads as NaN).
+pub fn read_topic(
+    path: impl AsRef<Path>,
+    topic: &str,
+) -> Result<Vec<(f64, BTreeMap<String, f64>)>, LogError> {
+    let path = path.as_ref();
+    let bytes = std::fs::read(path).map_err(|source| LogError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mcap_err = |source| LogError::Mcap {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut out = Vec::new();
+    for message in mcap::MessageStream::new(&bytes).map_err(mcap_err)? {
+        let message = message.map_err(mcap_err)?;
+        if message.channel.topic != topic {
+            continue;
+        }
+        let bad = || LogError::Message {
+            path: path.to_path_buf(),
+            topic: topic.to_string(),
+            index: out.len(),
+        };
+        let value: serde_json::Value = serde_json::from_slice(&message.data).map_err(|_| bad())?;
+        let object = value.as_object().ok_or_else(bad)?;
+        let mut fields = BTreeMap::new();
+        for (k, v) in object {
+            let x = match v {
+                serde_json::Value::Null => f64::NAN,
+                v => v.as_f64().ok_or_else(bad)?,
+            };
+            fields.insert(k.clone(), x);
+        }
+        out.push((message.log_time as f64 * 1e-9, fields));
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_log_round_trips_through_mcap() {
+        let dir = std::env::temp_dir().join(format!("softctl-log-{}", std::process::id()));
+        let path = dir.join("nested/run.mcap");
+        let mut log = McapLog::create(&path).unwrap();
+        let a = log
+            .channel("/a", "softctl.A", &[("x", "m"), ("y", "rad")])
+            .unwrap();
+        let b = log.channel("/b", "softctl.B", &[("u", "Pa")]).unwrap();
+        for k in 0..100 {
+            let t = k as f64 * 0.01;
+            log.write(a, t, &[t.sin(), -1.0 / 3.0 * k as f64]).unwrap();
+            if k % 10 == 0 {
+                log.write(b, t, &[if k == 50 { f64::NAN } else { 1e5 + k as f64 }])
+                    .unwrap();
+            }
+        }
+        assert!(matches!(
+            log.write(a, 1.0, &[1.0]),
+            Err(LogError::FieldCount { .. })
+        ));
+        let path = log.finish().unwrap();
+        let a_msgs = read_topic(&path, "/a").unwrap();
+        assert_eq!(a_msgs.len(), 100);
+        for (k, (t, f)) in a_msgs.iter().enumerate() {
+            let tk = k as f64 * 0.01;
+            assert!((t - tk).abs() < 1e-9);
+            // Debug formatting of f64 is shortest-round-trip: values come back exactly.
+            assert_eq!(f["x"], tk.sin());
+            assert_eq!(f["y"], -1.0 / 3.0 * k as f64);
+        }
+        let b_msgs = read_topic(&path, "/b").unwrap();
+        assert_eq!(b_msgs.len(), 10);
+        assert!(b_msgs[5].1["u"].is_nan());
+        assert_eq!(b_msgs[9].1["u"], 1e5 + 90.0);
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn reading_a_missing_or_broken_file_names_it() {
+        let e = read_topic("/nonexistent/run.mcap", "/a").unwrap_err();
+        assert!(e.to_string().starts_with("/nonexistent/run.mcap"), "{e}");
+        let path = std::env::temp_dir().join(format!("softctl-broken-{}.mcap", std::process::id()));
+        std::fs::write(&path, b"not an mcap file").unwrap();
+        let e = read_topic(&path, "/a").unwrap_err();
+        assert!(matches!(e, LogError::Mcap { .. }), "{e}");
+        std::fs::remove_file(path).unwrap();
+    }
+}
