@@ -335,11 +335,20 @@ fn zoh<'py>(
 
 /// The built-in default closed-loop run (the Grub with 3 lb under PID). Returns a
 /// dict of numpy arrays `t`, `q_goal`, `q` (rad), `u` (n × 2, Pa) and the metrics
-/// `rms_deg`, `goal_error_deg`, `rise_time_s`.
+/// `rms_deg`, `goal_error_deg`, `rise_time_s`; with `mcap_path`, also writes the run's
+/// MCAP log there.
 #[pyfunction]
-#[pyo3(signature = (seed = 1))]
-fn run_default<'py>(py: Python<'py>, seed: u64) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+#[pyo3(signature = (seed = 1, mcap_path = None))]
+fn run_default<'py>(
+    py: Python<'py>,
+    seed: u64,
+    mcap_path: Option<std::path::PathBuf>,
+) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
     let r = py.detach(|| softctl_cli::grub_demo::run_grub_pid(seed));
+    if let Some(path) = mcap_path {
+        r.write_mcap(&path)
+            .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("mcap_path: {e}")))?;
+    }
     let d = pyo3::types::PyDict::new(py);
     d.set_item("t", PyArray1::from_slice(py, &r.t))?;
     d.set_item("q_goal", PyArray1::from_slice(py, &r.q_goal))?;
