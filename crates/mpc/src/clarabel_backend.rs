@@ -53,11 +53,15 @@ impl<const NZ: usize, const NM: usize> ClarabelQp<NZ, NM> {
             .presolve_enable(false)
             .input_sparse_dropzeros(false)
             .verbose(false)
-            .tol_gap_abs(1e-10)
-            .tol_gap_rel(1e-10)
-            .tol_feas(1e-10)
-            .tol_ktratio(1e-8)
-            .max_iter(200)
+            .tol_gap_abs(1e-11)
+            .tol_gap_rel(1e-11)
+            .tol_feas(1e-11)
+            .tol_ktratio(1e-10)
+            .reduced_tol_gap_abs(1e-9)
+            .reduced_tol_gap_rel(1e-9)
+            .reduced_tol_feas(1e-9)
+            .reduced_tol_ktratio(1e-8)
+            .max_iter(500)
             .build()
             .expect("valid Clarabel settings")
     }
@@ -221,7 +225,8 @@ impl<const NZ: usize, const NM: usize> ClarabelQp<NZ, NM> {
         solver.solve();
         let sol = &solver.solution;
         let status = match sol.status {
-            SolverStatus::Solved => SolveStatus::Optimal,
+            // AlmostSolved: within the reduced tolerances, set to 1e-9 here.
+            SolverStatus::Solved | SolverStatus::AlmostSolved => SolveStatus::Optimal,
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
                 SolveStatus::Infeasible
             }
@@ -319,5 +324,201 @@ mod tests {
             assert!(r.max() < 1e-7, "{r:?}");
         }
         assert!(c.is_built());
+    }
+
+    use crate::coupling_torque::{joint_model, joint_output, tests as ct};
+    use crate::mpc::{Mpc, Preview};
+    use crate::problem::{Limits, LinearModel, Scaling, Weights};
+    use crate::settings::MpcSettings;
+    use crate::testutil::{grub_problem, kpa, P_MAX};
+    use nalgebra::{SMatrix, SVector, Vector1, Vector2};
+    use softctl_plant::{king_louie::KingLouie, pam_linear::PamLinear, zoh};
+
+    /// One random problem: model, initial state, previous input, setpoints, drift.
+    type Trial<const NX: usize, const NU: usize, const NY: usize, const N: usize> = (
+        LinearModel<NX, NU, NY>,
+        SVector<f64, NX>,
+        SVector<f64, NU>,
+        [SVector<f64, NY>; N],
+        SVector<f64, NX>,
+    );
+
+    /// Embedded and Clarabel on random problems of one shape until 1000 have been
+    /// compared: first moves agree to 1e-6 of the input range, the embedded solution
+    /// meets the KKT conditions to 1e-8 on every problem, and constraints are active in
+    /// most. Clarabel may stop short of its 1e-11 tolerances (insufficient progress)
+    /// on at most 1 % of the problems; those are left out of the comparison only.
+    fn agree<
+        const NX: usize,
+        const NU: usize,
+        const NY: usize,
+        const N: usize,
+        const NZ: usize,
+        const NM: usize,
+    >(
+        name: &str,
+        weights: &Weights<NU, NY>,
+        limits: &Limits<NU, NY>,
+        scaling: &Scaling<NU, NY>,
+        mut sample: impl FnMut(&mut Rng) -> Trial<NX, NU, NY, N>,
+    ) {
+        const TRIALS: usize = 1000;
+        let mut rng = Rng(0x5eed ^ NX as u64 ^ (N as u64) << 8);
+        let settings = MpcSettings::default();
+        let first = sample(&mut rng).0;
+        let mut emb =
+            Mpc::<NX, NU, NY, N, NZ, NM>::new(&first, weights, limits, scaling, &settings).unwrap();
+        let mut cla = Mpc::<NX, NU, NY, N, NZ, NM, ClarabelQp<NZ, NM>>::with_solver(
+            &first,
+            weights,
+            limits,
+            scaling,
+            &settings,
+            ClarabelQp::new(),
+        )
+        .unwrap();
+        let range = limits.u_max - limits.u_min;
+        let (mut worst, mut active, mut worst_kkt) = (0.0f64, 0, 0.0f64);
+        let (mut compared, mut skipped, mut t) = (0, 0, 0);
+        while compared < TRIALS {
+            t += 1;
+            let (model, x0, up, s, d) = sample(&mut rng);
+            emb.set_model(&model).unwrap();
+            cla.set_model(&model).unwrap();
+            let a = emb.step(&x0, &up, Preview::Sequence(&s), Preview::Held(d));
+            let b = cla.step(&x0, &up, Preview::Sequence(&s), Preview::Held(d));
+            assert!(
+                a.info.status.is_optimal(),
+                "{name} trial {t}: embedded {:?}",
+                a.info
+            );
+            let r = emb.qp().kkt_residuals(
+                emb.solver().solution(),
+                emb.solver().bound_multipliers(),
+                emb.solver().row_multipliers(),
+            );
+            worst_kkt = worst_kkt.max(r.max());
+            active += (emb.solver().active_count() > 0) as usize;
+            if !b.info.status.is_optimal() {
+                skipped += 1;
+                assert!(
+                    skipped * 100 <= TRIALS,
+                    "{name}: Clarabel failed {skipped} times"
+                );
+                continue;
+            }
+            compared += 1;
+            worst = worst.max((a.u - b.u).component_div(&range).amax());
+        }
+        std::eprintln!("{name}: max |u_emb − u_clar| / range = {worst:.2e}, KKT ≤ {worst_kkt:.1e}, active in {active}/{t}, Clarabel short of tolerance in {skipped}");
+        assert!(worst <= 1e-6, "{name}: {worst:e}");
+        assert!(worst_kkt <= 1e-8, "{name}: KKT {worst_kkt:e}");
+        assert!(
+            active >= TRIALS / 2,
+            "{name}: constraints active in only {active} trials"
+        );
+    }
+
+    #[test]
+    fn grub_shape_agrees_with_clarabel() {
+        let (model, weights, mut limits, _) = grub_problem(10_000.0);
+        limits.y_min = Vector1::new(-1.0);
+        limits.y_max = Vector1::new(1.0);
+        agree::<4, 2, 1, 20, 41, 78>("Grub", &weights, &limits, &kpa(), |rng| {
+            let x0 = SVector::<f64, 4>::new(
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-0.8, 0.8),
+                rng.uniform(0.0, P_MAX),
+                rng.uniform(0.0, P_MAX),
+            );
+            let up = Vector2::new(rng.uniform(0.0, P_MAX), rng.uniform(0.0, P_MAX));
+            let (base, slope) = (rng.uniform(-1.2, 1.2), rng.uniform(-0.05, 0.05));
+            let s = core::array::from_fn(|k| Vector1::new(base + slope * k as f64));
+            let d = SVector::<f64, 4>::new(rng.uniform(-0.3, 0.3), 0.0, 0.0, 0.0);
+            (model, x0, up, s, d)
+        });
+    }
+
+    #[test]
+    fn ankle_shape_agrees_with_clarabel() {
+        let dis = zoh(&PamLinear::SINGLE.state_space(), 0.1);
+        let model = LinearModel::from_discrete(&dis, SMatrix::<f64, 1, 2>::new(1.0, 0.0));
+        let weights = Weights::diagonal(Vector1::new(1.0), Vector1::new(0.0), Vector1::new(20.0));
+        let limits = Limits {
+            u_min: Vector1::new(0.0),
+            u_max: Vector1::new(10.0),
+            du_max: Vector1::new(1.0),
+            y_min: Vector1::new(0.0),
+            y_max: Vector1::new(10.0),
+            ..Limits::default()
+        };
+        agree::<2, 1, 1, 10, 11, 29>("ankle", &weights, &limits, &Scaling::default(), |rng| {
+            let x0 = SVector::<f64, 2>::new(rng.uniform(0.0, 10.0), rng.uniform(-2.0, 2.0));
+            let up = Vector1::new(rng.uniform(0.0, 10.0));
+            let (amp, ph, off) = (
+                rng.uniform(0.0, 8.0),
+                rng.uniform(0.0, 6.3),
+                rng.uniform(2.0, 8.0),
+            );
+            let s =
+                core::array::from_fn(|k| Vector1::new(off + amp * libm::sin(ph + 0.3 * k as f64)));
+            (model, x0, up, s, SVector::zeros())
+        });
+    }
+
+    #[test]
+    fn king_louie_joint_shape_agrees_with_clarabel() {
+        let arm = KingLouie::default();
+        agree::<4, 2, 1, 10, 21, 38>(
+            "King Louie joint",
+            &ct::joint_weights(),
+            &ct::joint_limits(),
+            &kpa(),
+            |rng| {
+                let q = core::array::from_fn(|_| rng.uniform(-1.0, 1.0));
+                let qd = core::array::from_fn(|_| rng.uniform(-1.0, 1.0));
+                let x = ct::arm_state(q, qd, rng.uniform(0.0, P_MAX));
+                let j = 1 + (rng.next_u64() % 3) as usize;
+                let dis = zoh(&joint_model(&arm.paper_form(&x), &x, j), 0.05);
+                let model = LinearModel::from_discrete(&dis, joint_output());
+                let x0 = SVector::<f64, 4>::new(
+                    qd[j],
+                    q[j],
+                    rng.uniform(0.0, P_MAX),
+                    rng.uniform(0.0, P_MAX),
+                );
+                let up = Vector2::new(rng.uniform(0.0, P_MAX), rng.uniform(0.0, P_MAX));
+                let target = rng.uniform(-1.5, 1.5);
+                (model, x0, up, [Vector1::new(target); 10], dis.d)
+            },
+        );
+    }
+
+    #[test]
+    fn tinympc_shape_agrees_with_clarabel() {
+        let mut rng = Rng(11);
+        let a = SMatrix::<f64, 10, 10>::from_fn(|i, j| {
+            (i == j) as u8 as f64 + rng.uniform(-0.05, 0.05)
+        });
+        let b = SMatrix::<f64, 10, 4>::from_fn(|_, _| rng.uniform(-0.1, 0.1));
+        let model = LinearModel {
+            a,
+            b,
+            c: SMatrix::identity(),
+        };
+        let weights =
+            Weights::diagonal(SVector::repeat(1.0), SVector::repeat(0.1), SVector::zeros());
+        let limits = Limits::input_box(SVector::repeat(-3.0), SVector::repeat(3.0));
+        agree::<10, 4, 10, 10, 40, 0>(
+            "TinyMPC size",
+            &weights,
+            &limits,
+            &Scaling::default(),
+            |rng| {
+                let x0 = SVector::<f64, 10>::from_fn(|_, _| rng.uniform(-5.0, 5.0));
+                let up = SVector::<f64, 4>::from_fn(|_, _| rng.uniform(-3.0, 3.0));
+                (model, x0, up, [SVector::zeros(); 10], SVector::zeros())
+            },
+        );
     }
 }
