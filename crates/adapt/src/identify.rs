@@ -393,7 +393,7 @@ pub fn identify_dual_parallel<const N: usize>(
 /// Synthetic recordings of paper B's identification experiment, for tests, examples and
 /// benchmarks: four muscles driven by [`Excitation`], each starting at rest at the
 /// equilibrium for the offset voltage.
-#[cfg(feature = "std")]
+#[cfg(any(feature = "std", test))]
 pub mod synthetic {
     use super::*;
     use nalgebra::{Vector1, Vector2};
@@ -488,7 +488,7 @@ pub mod synthetic {
     }
 }
 
-#[cfg(all(test, feature = "std"))]
+#[cfg(test)]
 mod tests {
     use super::synthetic::*;
     use super::*;

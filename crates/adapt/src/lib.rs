@@ -1,5 +1,7 @@
 #![doc = include_str!("../README.md")]
-#![cfg_attr(not(feature = "std"), no_std)]
+// Tests always have the standard library (float methods, printing); the library itself
+// is `no_std` without the `std` feature.
+#![cfg_attr(not(any(feature = "std", test)), no_std)]
 
 pub mod error;
 pub mod identify;
@@ -11,3 +13,9 @@ pub mod regressor;
 pub mod rls;
 
 pub use error::{AdaptError, StepStatus};
+pub use ilc::{Ilc, IlcSettings};
+pub use mrac::{Mrac, MracSettings, OmegaPath};
+pub use pid::{Pid, PidSettings};
+pub use pso::{Bounds, PsoSettings, Swarm};
+pub use regressor::{GrubRegressor, KingLouieRegressor, Regressor};
+pub use rls::{Rls, RlsSettings};

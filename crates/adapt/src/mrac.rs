@@ -46,7 +46,7 @@
 //! after each update θ is clamped into `[theta_min, theta_max]` entry by entry.
 //!
 //! # Saving θ
-//! With `serde` + `std`, [`save_theta`] and [`load_theta`] write and read θ as JSON, so
+//! With `serde` + `std`, `save_theta` and `load_theta` write and read θ as JSON, so
 //! a trial starts from a saved `θ_{m=0}`.
 
 use crate::error::{require, AdaptError, StepStatus};

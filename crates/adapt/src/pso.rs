@@ -22,7 +22,7 @@
 //! `|V_d| ≤ v_max · (hi_d − lo_d)` before the move.
 //!
 //! # Parallel evaluation
-//! With the `parallel` feature, [`Swarm::step_parallel`] evaluates the fitness over the
+//! With the `parallel` feature, `Swarm::step_parallel` evaluates the fitness over the
 //! swarm with rayon. All random numbers are drawn serially before the evaluation and the
 //! personal and global bests are reduced serially in particle order afterwards, so for a
 //! pure fitness function the result is bit-identical to [`Swarm::step`].
