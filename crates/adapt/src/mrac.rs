@@ -476,7 +476,7 @@ mod file {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::{SMatrix, SVector, Vector1, Vector2};
+    use nalgebra::{SMatrix, Vector1, Vector2};
 
     /// Textbook case: true plant `ẋ = a_p x + b u + w`, controller's model
     /// `ẋ = a_n x + b u − Ω` (Eq 7), inverse-dynamics control on the model:
@@ -749,7 +749,11 @@ mod tests {
             load_theta::<10, 3>(dir.join("missing.json")),
             Err(ThetaFileError::Io(_))
         ));
-        let _ = m.step(&SVector::zeros(), &SVector::zeros(), &SMatrix::zeros());
+        let _ = m.step(
+            &nalgebra::SVector::zeros(),
+            &nalgebra::SVector::zeros(),
+            &SMatrix::zeros(),
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
