@@ -1004,4 +1004,23 @@ pub(crate) mod tests {
             core::mem::size_of::<ActiveSet<3, 1>>()
         );
     }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(200))]
+        /// KKT conditions to 1e-9 on random strictly convex QPs of any size within the
+        /// capacity, with a random share of infinite bounds, cold and warm.
+        #[test]
+        fn kkt_holds_on_random_qps(seed in 0u64..u64::MAX, n in 1usize..=16, m in 0usize..=24, warm in proptest::bool::ANY) {
+            let mut rng = Rng(seed);
+            let qp = random_qp::<16, 24>(&mut rng, n, m);
+            let mut s = ActiveSet::<16, 24>::new(ActiveSetSettings { warm_start: warm, ..ActiveSetSettings::default() });
+            s.setup(&qp).unwrap();
+            for _ in 0..2 {
+                let info = s.solve(&qp);
+                proptest::prop_assert_eq!(info.status, SolveStatus::Optimal);
+                let r = qp.kkt_residuals(s.solution(), s.bound_multipliers(), s.row_multipliers());
+                proptest::prop_assert!(r.max() <= 1e-9, "{:?}", r);
+            }
+        }
+    }
 }
