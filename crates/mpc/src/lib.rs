@@ -1,4 +1,4 @@
-//! softctl-mpc: condensed linear MPC with an exact, allocation-free QP solver.
+#![doc = include_str!("../README.md")]
 #![cfg_attr(not(feature = "std"), no_std)]
 
 pub mod active_set;

@@ -158,7 +158,7 @@ impl KktResiduals {
 }
 
 /// A solver for [`DenseQp`]: the embedded [`crate::ActiveSet`] or, with feature
-/// `clarabel`, [`crate::clarabel_backend::ClarabelQp`].
+/// `clarabel`, `clarabel_backend::ClarabelQp`.
 pub trait QpSolver<const NZ: usize, const NM: usize> {
     /// Takes `H` and `A` (and the sizes `n`, `m`); called once, and again whenever
     /// they change. The only place a solver may factorise.
