@@ -2,7 +2,9 @@
 //! controllers, the papers' metrics, and reference trajectories. The `softctl`
 //! binary is a thin command-line layer over this library.
 
-pub mod grub_demo;
+pub mod estimate;
+pub mod grub;
+pub mod king_louie;
 pub mod log;
 pub mod metrics;
 pub mod reference;

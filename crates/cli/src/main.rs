@@ -2,7 +2,7 @@
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
-use softctl_cli::grub_demo::run_grub_pid;
+use softctl_cli::grub::{run_grub, GrubControl, GrubSetup};
 use softctl_plant::units::rad_to_deg;
 
 /// Control of pneumatic soft robots: closed-loop simulation of the Grub, King Louie
@@ -51,15 +51,22 @@ fn real_main() -> Result<()> {
     };
     match cli.command.unwrap_or(default) {
         Command::Run { seed, out } => {
-            let r = run_grub_pid(seed);
+            let r = run_grub(&GrubSetup {
+                seed,
+                control: GrubControl::Mpc,
+                ..GrubSetup::default()
+            })?;
             let path = r.write_mcap(&out)?;
-            println!("Grub, 3 lb tip mass, PID on the chamber pressure difference");
+            println!(
+                "Grub, 3 lb tip mass, {} (model I = 0.1 kg·m²)",
+                r.controller
+            );
             println!(
                 "{:>8} {:>10} {:>10} {:>10} {:>10}",
                 "t_s", "goal_deg", "q_deg", "p+_psi", "p-_psi"
             );
             let psi = softctl_plant::units::PA_PER_PSI;
-            for k in (0..r.t.len()).step_by(100) {
+            for k in (0..r.t.len()).step_by(20) {
                 println!(
                     "{:>8.1} {:>10.2} {:>10.2} {:>10.2} {:>10.2}",
                     r.t[k],

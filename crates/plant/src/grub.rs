@@ -1,7 +1,8 @@
 //! The Grub: paper A's single inflatable joint, an inverted pendulum.
 //!
 //! `q = 0` is upright; gravity pulls the link away from upright. State
-//! `x = [q̇, q, p⁺, p⁻]`, input `u = [p⁺_des, p⁻_des]` (Pa gauge), output `y = q`.
+//! `x = [q̇, q, p⁺, p⁻]`, input `u = [p⁺_des, p⁻_des]` (Pa gauge), measurement
+//! `y = [q, p⁺, p⁻]` (link IMU and chamber pressure sensors).
 //!
 //! ```text
 //! I q̈ = K_γ⁺ p⁺ − K_γ⁻ p⁻ − K_d q̇ − K_p q + G(q) + τ_stop(q, q̇)      (Eq 1, 4)
@@ -23,7 +24,7 @@ use crate::dynamics::{Measured, Plant};
 use crate::joint::AntagonisticJoint;
 use crate::linearize::ContinuousAffine;
 use crate::units::{deg_to_rad, KG_PER_LB, STANDARD_GRAVITY};
-use nalgebra::{SMatrix, SVector, Vector1, Vector4};
+use nalgebra::{SMatrix, SVector, Vector3, Vector4};
 
 /// Physical parameters of the Grub.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -170,9 +171,11 @@ impl Plant<4, 2> for Grub {
     }
 }
 
-impl Measured<4, 1> for Grub {
-    fn measure(&self, x: &SVector<f64, 4>) -> SVector<f64, 1> {
-        Vector1::new(x[1])
+/// The Grub's sensors: the link IMU's angle and the two chambers' pressure sensors
+/// (paper A, Section II), `y = [q, p⁺, p⁻]`.
+impl Measured<4, 3> for Grub {
+    fn measure(&self, x: &SVector<f64, 4>) -> SVector<f64, 3> {
+        Vector3::new(x[1], x[2], x[3])
     }
 }
 

@@ -5,7 +5,7 @@
 //! effector that can be attached and removed during a run.
 //!
 //! State (paper A Eq 2, in blocks) `x = [q̇₁…q̇₄, q₁…q₄, p⁺₁…p⁺₄, p⁻₁…p⁻₄]`, input
-//! (Eq 3) `u = [p⁺_des,1…4, p⁻_des,1…4]` in Pa gauge, output `y = q`.
+//! (Eq 3) `u = [p⁺_des,1…4, p⁻_des,1…4]` in Pa gauge, measurement `y = [q, p⁺, p⁻]`.
 //!
 //! ```text
 //! M(q) q̈ + (C(q, q̇) + K_d) q̇ + K_p q + g(q) = K_γ⁺ p⁺ − K_γ⁻ p⁻ + τ_stop     (Eq 1, 4)
@@ -333,9 +333,11 @@ impl Plant<STATES, INPUTS> for KingLouie {
     }
 }
 
-impl Measured<STATES, JOINTS> for KingLouie {
-    fn measure(&self, x: &SVector<f64, STATES>) -> SVector<f64, JOINTS> {
-        split_state(x)[1]
+/// King Louie's sensors: joint angles (from the motion trackers) and the eight
+/// chamber pressure sensors (paper A, Section II), `y = [q₁…₄, p⁺₁…₄, p⁻₁…₄]`.
+impl Measured<STATES, 12> for KingLouie {
+    fn measure(&self, x: &SVector<f64, STATES>) -> SVector<f64, 12> {
+        SVector::from_fn(|k, _| x[JOINTS + k])
     }
 }
 

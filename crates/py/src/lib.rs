@@ -333,7 +333,7 @@ fn zoh<'py>(
     }
 }
 
-/// The built-in default closed-loop run (the Grub with 3 lb under PID). Returns a
+/// The built-in default closed-loop run (the Grub with 3 lb under nominal MPC). Returns a
 /// dict of numpy arrays `t`, `q_goal`, `q` (rad), `u` (n × 2, Pa) and the metrics
 /// `rms_deg`, `goal_error_deg`, `rise_time_s`; with `mcap_path`, also writes the run's
 /// MCAP log there.
@@ -344,7 +344,13 @@ fn run_default<'py>(
     seed: u64,
     mcap_path: Option<std::path::PathBuf>,
 ) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
-    let r = py.detach(|| softctl_cli::grub_demo::run_grub_pid(seed));
+    let setup = softctl_cli::grub::GrubSetup {
+        seed,
+        ..Default::default()
+    };
+    let r = py
+        .detach(|| softctl_cli::grub::run_grub(&setup))
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
     if let Some(path) = mcap_path {
         r.write_mcap(&path)
             .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("mcap_path: {e}")))?;

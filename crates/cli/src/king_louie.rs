@@ -1,0 +1,1 @@
+//! King Louie under Coupling-Torque MPC (in progress).
