@@ -190,12 +190,11 @@ impl McapLog {
     }
 }
 
-/// Reads every message of `topic` in `path`: `(t in s, field → value)` in log order
-/// (JSON `null` reads as NaN).
-pub fn read_topic(
-    path: impl AsRef<Path>,
-    topic: &str,
-) -> Result<Vec<(f64, BTreeMap<String, f64>)>, LogError> {
+/// One logged message: simulated time in s and its fields by name.
+pub type Record = (f64, BTreeMap<String, f64>);
+
+/// Reads every message of `topic` in `path` in log order (JSON `null` reads as NaN).
+pub fn read_topic(path: impl AsRef<Path>, topic: &str) -> Result<Vec<Record>, LogError> {
     let path = path.as_ref();
     let bytes = std::fs::read(path).map_err(|source| LogError::Io {
         path: path.to_path_buf(),
