@@ -586,14 +586,18 @@ mod tests {
 
     #[test]
     fn bad_setups_name_the_field() {
-        let mut s = GrubSetup::default();
-        s.model_inertia = 0.0;
+        let s = GrubSetup {
+            model_inertia: 0.0,
+            ..GrubSetup::default()
+        };
         assert!(run_grub(&s)
             .unwrap_err()
             .to_string()
             .starts_with("model_inertia"));
-        let mut s = GrubSetup::default();
-        s.goals_deg = vec![f64::NAN];
+        let s = GrubSetup {
+            goals_deg: vec![f64::NAN],
+            ..GrubSetup::default()
+        };
         assert!(run_grub(&s)
             .unwrap_err()
             .to_string()
