@@ -585,6 +585,27 @@ mod tests {
     }
 
     #[test]
+    fn a_nan_from_a_sensor_never_reaches_the_valves() {
+        for control in [GrubControl::Mpc, GrubControl::MracMpc(OmegaPath::Input)] {
+            let mut stack = MpcStack::new(&setup(control)).unwrap();
+            let good = Vector3::new(0.1, 5.0 * PA_PER_PSI, 5.0 * PA_PER_PSI);
+            let first = stack.step(0.2, &good).u;
+            for bad in [
+                Vector3::new(f64::NAN, good[1], good[2]),
+                Vector3::new(good[0], f64::INFINITY, good[2]),
+            ] {
+                let d = stack.step(0.2, &bad);
+                assert!(d.u.iter().all(|p| p.is_finite()), "{control:?}: {:?}", d.u);
+                assert!(!d.optimal);
+            }
+            // Back on good data it controls again.
+            let d = stack.step(0.2, &good);
+            assert!(d.optimal && d.u.iter().all(|p| p.is_finite()));
+            assert!(first.iter().all(|p| p.is_finite()));
+        }
+    }
+
+    #[test]
     fn bad_setups_name_the_field() {
         let s = GrubSetup {
             model_inertia: 0.0,
