@@ -7,7 +7,8 @@
 //! sensors y = [q, p⁺, p⁻] ─► x̂ = [q̇ (filtered difference), q, p⁺, p⁻]
 //!   MRAC (Eq 8–11): q_goal ─► q_ref, q_err, θ, Ω        (MRAC/MPC only)
 //!   model (Eq 1): ẋ = A x + B u + M⁻¹G(q̂)  [− Ω in the q̈ row: Eq 7]
-//!   exact ZOH ─► MPC over N = 20 steps (box, rate and soft joint limits) ─► u
+//!   exact ZOH ─► MPC tracking q_goal over N = 20 steps (box, rate, soft joint
+//!   limits) ─► u
 //!   [u − Ω g: Eq 12, the input-side variant]
 //! ```
 //!
@@ -77,6 +78,12 @@ pub struct GrubSetup {
     pub pressure_noise_psi: f64,
     /// Seed of the sensor noise.
     pub seed: u64,
+    /// MRAC: adaptation gain Γ, one for all six parameters (Eq 10).
+    pub mrac_gamma: f64,
+    /// MRAC: leakage σ, one for all six parameters (Eq 10).
+    pub mrac_sigma: f64,
+    /// MRAC: reference-model rate α, 1/s (Eq 8).
+    pub mrac_alpha: f64,
 }
 
 /// Mean chamber pressure of the PID's pressure difference, Pa (assumed: half the
@@ -104,6 +111,13 @@ impl Default for GrubSetup {
             angle_noise_deg: 0.1,
             pressure_noise_psi: 0.05,
             seed: 1,
+            // Assumed, tuned by hand with no mass as in the paper (it gives no values):
+            // Φ's entries are accelerations of 10–40 rad/s², so Γ|Φ|² — the integral
+            // gain from q_err to Ω — is already large for small Γ.
+            mrac_gamma: 1e-3,
+            mrac_sigma: 0.05,
+            // ≈0.7 s smoothing of the steps (assumed; Eq 8's α is not given).
+            mrac_alpha: 1.5,
         }
     }
 }
@@ -138,6 +152,21 @@ fn invalid(field: &'static str, message: impl Into<String>) -> SetupError {
 }
 
 impl GrubSetup {
+    /// The default setup for `control`: PID runs at 100 Hz (at 20 Hz its loop with the
+    /// 0.28 s pressure lag goes unstable), the MPC stacks at 20 Hz.
+    pub fn for_control(control: GrubControl) -> Self {
+        let (dt_control, substeps) = match control {
+            GrubControl::Pid => (0.01, 10),
+            _ => (0.05, 50),
+        };
+        GrubSetup {
+            control,
+            dt_control,
+            substeps,
+            ..GrubSetup::default()
+        }
+    }
+
     /// Checks every field.
     pub fn validate(&self) -> Result<(), SetupError> {
         let positive = |v: f64| v.is_finite() && v > 0.0;
@@ -182,6 +211,15 @@ impl GrubSetup {
         }
         if !(self.pressure_noise_psi.is_finite() && self.pressure_noise_psi >= 0.0) {
             return Err(invalid("pressure_noise_psi", "must be finite and ≥ 0"));
+        }
+        for (field, v) in [
+            ("mrac_gamma", self.mrac_gamma),
+            ("mrac_sigma", self.mrac_sigma),
+            ("mrac_alpha", self.mrac_alpha),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(invalid(field, format!("must be finite and ≥ 0, got {v}")));
+            }
         }
         Ok(())
     }
@@ -295,13 +333,9 @@ impl MpcStack {
             GrubControl::MracMpc(path) => Some(
                 Mrac::new(MracSettings {
                     dt: h,
-                    // Reference model: ≈1 s smoothing of the steps (assumed; Eq 8's α is
-                    // not given).
-                    alpha: Vector1::new(1.5),
-                    // Γ and σ (assumed, tuned with no mass as in the paper): one gain for
-                    // all six parameters; light leakage.
-                    gamma: SMatrix::repeat(2.0),
-                    sigma: SMatrix::repeat(0.05),
+                    alpha: Vector1::new(setup.mrac_alpha),
+                    gamma: SMatrix::repeat(setup.mrac_gamma),
+                    sigma: SMatrix::repeat(setup.mrac_sigma),
                     path,
                     ..MracSettings::default()
                 })
@@ -335,10 +369,12 @@ impl MpcStack {
             drift[0] += mrac.path().drift_offset(omega);
         }
         let d = self.drift_map * drift;
+        // The MPC tracks q_goal; q_ref only smooths the adaptation error (paper A: "the
+        // purpose of q_ref is to smooth out the transition between step changes").
         let step = self.mpc.step(
             &x,
             &self.u_prev,
-            Preview::Held(Vector1::new(q_ref)),
+            Preview::Held(Vector1::new(q_goal)),
             Preview::Held(d),
         );
         let mut u = step.u;
@@ -542,12 +578,7 @@ mod tests {
 
     #[test]
     fn pid_holds_the_loaded_grub_on_its_steps() {
-        let r = run_grub(&GrubSetup {
-            dt_control: 0.01,
-            substeps: 10,
-            ..setup(GrubControl::Pid)
-        })
-        .unwrap();
+        let r = run_grub(&GrubSetup::for_control(GrubControl::Pid)).unwrap();
         assert_eq!(r.metrics.steps, GOALS_DEG.len());
         assert!(r.metrics.goal_error < deg_to_rad(0.5), "{:?}", r.metrics);
         assert!(r.metrics.rise_time < 1.0, "{:?}", r.metrics);

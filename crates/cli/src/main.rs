@@ -25,12 +25,98 @@ enum Command {
         #[arg(long, default_value = "runs/default.mcap")]
         out: std::path::PathBuf,
     },
+    /// One Grub run with a chosen controller, payload and model inertia.
+    Grub {
+        /// The controller.
+        #[arg(long, value_enum, default_value_t = Controller::Mpc)]
+        controller: Controller,
+        /// Tip payload of the simulated Grub, lb.
+        #[arg(long, default_value_t = 3.0)]
+        payload_lb: f64,
+        /// Inertia of the controller's model, kg·m² (paper A: 0.1; Fig. 3: 0.01, 1).
+        #[arg(long, default_value_t = 0.1)]
+        model_inertia: f64,
+        /// Seed of the sensor noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// MRAC adaptation gain Γ (all parameters).
+        #[arg(long)]
+        gamma: Option<f64>,
+        /// MRAC leakage σ (all parameters).
+        #[arg(long)]
+        sigma: Option<f64>,
+        /// Where to write the MCAP log.
+        #[arg(long, default_value = "runs/grub.mcap")]
+        out: std::path::PathBuf,
+    },
+    /// Paper A's Table I on the simulated Grub: nominal MPC vs MRAC/MPC with 3 lb.
+    Table1 {
+        /// Seed of the sensor noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
     /// Print the King Louie arm as URDF (for Foxglove, RViz and other tools).
     Urdf {
         /// Payload in the gripper, lb (0–3 in paper A).
         #[arg(long, default_value_t = 0.0)]
         payload_lb: f64,
     },
+}
+
+/// Controllers of the Grub.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum Controller {
+    /// ISA PID on the chamber pressure difference.
+    Pid,
+    /// Nominal MPC.
+    Mpc,
+    /// MRAC/MPC, Ω in the prediction model (paper A Eq 7).
+    MracMpc,
+    /// MRAC with Ω subtracted from the MPC's input (Lavretsky, paper A Eq 12).
+    MracInput,
+}
+
+impl From<Controller> for GrubControl {
+    fn from(c: Controller) -> Self {
+        use softctl_adapt::mrac::OmegaPath;
+        match c {
+            Controller::Pid => GrubControl::Pid,
+            Controller::Mpc => GrubControl::Mpc,
+            Controller::MracMpc => GrubControl::MracMpc(OmegaPath::PredictionModel),
+            Controller::MracInput => GrubControl::MracMpc(OmegaPath::Input),
+        }
+    }
+}
+
+fn print_grub(r: &softctl_cli::grub::GrubRun, path: &std::path::Path) {
+    let psi = softctl_plant::units::PA_PER_PSI;
+    println!(
+        "{:>8} {:>10} {:>10} {:>10} {:>10}",
+        "t_s", "goal_deg", "q_deg", "p+_psi", "p-_psi"
+    );
+    for k in (0..r.t.len()).step_by(20) {
+        println!(
+            "{:>8.1} {:>10.2} {:>10.2} {:>10.2} {:>10.2}",
+            r.t[k],
+            rad_to_deg(r.q_goal[k]),
+            rad_to_deg(r.q[k]),
+            r.u[k][0] / psi,
+            r.u[k][1] / psi
+        );
+    }
+    let m = r.metrics;
+    println!(
+        "steps {}: RMS error {:.2} deg, q_goal error {:.2} deg, 95% rise time {:.2} s, solver failures {}",
+        m.steps,
+        rad_to_deg(m.rms),
+        rad_to_deg(m.goal_error),
+        m.rise_time,
+        r.solver_failures
+    );
+    println!(
+        "log: {} (open in Foxglove, or read with the mcap Python package)",
+        path.display()
+    );
 }
 
 fn main() -> std::process::ExitCode {
@@ -61,33 +147,62 @@ fn real_main() -> Result<()> {
                 "Grub, 3 lb tip mass, {} (model I = 0.1 kg·m²)",
                 r.controller
             );
+            print_grub(&r, &path);
+        }
+        Command::Grub {
+            controller,
+            payload_lb,
+            model_inertia,
+            seed,
+            gamma,
+            sigma,
+            out,
+        } => {
+            let base = GrubSetup::for_control(controller.into());
+            let r = run_grub(&GrubSetup {
+                seed,
+                payload_kg: payload_lb * softctl_plant::units::KG_PER_LB,
+                model_inertia,
+                mrac_gamma: gamma.unwrap_or(base.mrac_gamma),
+                mrac_sigma: sigma.unwrap_or(base.mrac_sigma),
+                ..base
+            })?;
+            let path = r.write_mcap(&out)?;
             println!(
-                "{:>8} {:>10} {:>10} {:>10} {:>10}",
-                "t_s", "goal_deg", "q_deg", "p+_psi", "p-_psi"
+                "Grub, {payload_lb} lb tip mass, {} (model I = {model_inertia} kg·m²)",
+                r.controller
             );
-            let psi = softctl_plant::units::PA_PER_PSI;
-            for k in (0..r.t.len()).step_by(20) {
+            print_grub(&r, &path);
+        }
+        Command::Table1 { seed } => {
+            println!("Paper A Table I on the simulated Grub (3 lb), seed {seed}; paper's hardware values in brackets");
+            println!(
+                "{:<26} {:>18} {:>20} {:>18}",
+                "controller", "RMS error deg", "q_goal error deg", "95% rise s"
+            );
+            let paper = [(17.22, 2.94, 6.29), (15.90, 2.10, 5.97)];
+            let controls = [
+                GrubControl::Mpc,
+                GrubControl::MracMpc(softctl_adapt::mrac::OmegaPath::PredictionModel),
+            ];
+            for (control, (p_rms, p_goal, p_rise)) in controls.into_iter().zip(paper) {
+                let r = run_grub(&GrubSetup {
+                    seed,
+                    control,
+                    ..GrubSetup::default()
+                })?;
+                let m = r.metrics;
                 println!(
-                    "{:>8.1} {:>10.2} {:>10.2} {:>10.2} {:>10.2}",
-                    r.t[k],
-                    rad_to_deg(r.q_goal[k]),
-                    rad_to_deg(r.q[k]),
-                    r.u[k][0] / psi,
-                    r.u[k][1] / psi
+                    "{:<26} {:>8.2} [{:>6.2}] {:>10.2} [{:>6.2}] {:>8.2} [{:>6.2}]",
+                    r.controller,
+                    rad_to_deg(m.rms),
+                    p_rms,
+                    rad_to_deg(m.goal_error),
+                    p_goal,
+                    m.rise_time,
+                    p_rise
                 );
             }
-            let m = r.metrics;
-            println!(
-                "steps {}: RMS error {:.2} deg, q_goal error {:.2} deg, 95% rise time {:.2} s",
-                m.steps,
-                rad_to_deg(m.rms),
-                rad_to_deg(m.goal_error),
-                m.rise_time
-            );
-            println!(
-                "log: {} (open in Foxglove, or read with the mcap Python package)",
-                path.display()
-            );
         }
         Command::Urdf { payload_lb } => {
             if !payload_lb.is_finite() || payload_lb < 0.0 {
