@@ -249,19 +249,15 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     /// returns its pivot (≈ 0 when `c` is linearly dependent on the working set).
     fn factor_row(&mut self, c: usize) -> f64 {
         let k = self.n_active;
-        // Gram entries with the rows already in W, then forward substitution.
+        // Gram entries with the rows already in W, then forward substitution with
+        // `sd = D srow` kept alongside, so that each step is one dot product.
+        let mut sd = [0.0; NZ];
         for i in 0..k {
-            let mut y = self.rows_dot(self.ws[i], c);
-            for j in 0..i {
-                y -= self.l[i][j] * self.srow[j] * self.dg[j];
-            }
+            let y = self.rows_dot(self.ws[i], c) - dot(&self.l[i][..i], &sd[..i]);
             self.srow[i] = y / self.dg[i];
+            sd[i] = y;
         }
-        let mut dnew = self.rows_dot(c, c);
-        for i in 0..k {
-            dnew -= self.srow[i] * self.srow[i] * self.dg[i];
-        }
-        dnew
+        self.rows_dot(c, c) - dot(&self.srow[..k], &sd[..k])
     }
 
     /// Appends constraint `c` with multiplier `lam` if it is linearly independent of the
@@ -296,13 +292,10 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             // srow holds c's factor row; p = −L⁻ᵀ srow on W, 1 on c, times the side.
             let k = self.n_active;
             let side = if upper { 1.0 } else { -1.0 };
-            for i in (0..k).rev() {
-                let mut x = -self.srow[i];
-                for j in i + 1..k {
-                    x -= self.l[j][i] * self.lam_star[j];
-                }
-                self.lam_star[i] = x;
+            for i in 0..k {
+                self.lam_star[i] = -self.srow[i];
             }
+            back_substitute(&self.l, &mut self.lam_star[..k]);
             let mut best = f64::INFINITY;
             let mut r = usize::MAX;
             for i in 0..k {
@@ -373,20 +366,14 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     fn compute_csp(&mut self) {
         let k = self.n_active;
         for i in self.reuse..k {
-            let mut s = -self.bound(self.ws[i], self.upper[i]);
-            for j in 0..i {
-                s -= self.l[i][j] * self.fwd[j];
-            }
-            self.fwd[i] = s;
+            self.fwd[i] =
+                -self.bound(self.ws[i], self.upper[i]) - dot(&self.l[i][..i], &self.fwd[..i]);
         }
         self.reuse = k;
-        for i in (0..k).rev() {
-            let mut s = self.fwd[i] / self.dg[i];
-            for j in i + 1..k {
-                s -= self.l[j][i] * self.lam_star[j];
-            }
-            self.lam_star[i] = s;
+        for i in 0..k {
+            self.lam_star[i] = self.fwd[i] / self.dg[i];
         }
+        back_substitute(&self.l, &mut self.lam_star[..k]);
     }
 
     #[inline]
@@ -519,20 +506,14 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
                 let b = if self.upper[i] { qp.bu[g] } else { qp.bl[g] };
                 (b, dot(&qp.a[g][..n], &self.z[..n]), self.mn[g])
             };
-            let mut y = -((b - az) / nrm + self.row_dot(c, &t));
-            for j in 0..i {
-                y -= self.l[i][j] * self.fwd[j];
-            }
-            self.fwd[i] = y;
+            self.fwd[i] =
+                -((b - az) / nrm + self.row_dot(c, &t)) - dot(&self.l[i][..i], &self.fwd[..i]);
         }
         self.reuse = 0;
-        for i in (0..k).rev() {
-            let mut x = self.fwd[i] / self.dg[i];
-            for j in i + 1..k {
-                x -= self.l[j][i] * self.lam_star[j];
-            }
-            self.lam_star[i] = x;
+        for i in 0..k {
+            self.lam_star[i] = self.fwd[i] / self.dg[i];
         }
+        back_substitute(&self.l, &mut self.lam_star[..k]);
         // δz = −R⁻¹ (t + M_Wᵀ δλ).
         for i in 0..k {
             let c = self.ws[i];
@@ -618,20 +599,14 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
         // Cholesky H·s = Lc Lcᵀ into `l` (used as scratch).
         let s = self.obj_scale;
         for j in 0..n {
-            let mut d = qp.h[j][j] * s;
-            for k in 0..j {
-                d -= self.l[j][k] * self.l[j][k];
-            }
+            let d = qp.h[j][j] * s - dot(&self.l[j][..j], &self.l[j][..j]);
             if d.is_nan() || d <= 0.0 {
                 return Err(MpcError::NotPositiveDefinite);
             }
             let djj = libm::sqrt(d);
             self.l[j][j] = djj;
             for i in j + 1..n {
-                let mut x = 0.5 * (qp.h[i][j] + qp.h[j][i]) * s;
-                for k in 0..j {
-                    x -= self.l[i][k] * self.l[j][k];
-                }
+                let x = 0.5 * (qp.h[i][j] + qp.h[j][i]) * s - dot(&self.l[i][..j], &self.l[j][..j]);
                 self.l[i][j] = x / djj;
             }
         }
@@ -641,11 +616,7 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
             row[..i].fill(0.0);
             row[i] = 1.0 / self.l[i][i];
             for k in i + 1..n {
-                let mut x = 0.0;
-                for t in i..k {
-                    x -= self.l[k][t] * row[t];
-                }
-                row[k] = x / self.l[k][k];
+                row[k] = -dot(&self.l[k][i..k], &row[i..k]) / self.l[k][k];
             }
             let nrm = libm::sqrt(dot(&row[i..n], &row[i..n]));
             self.rn[i] = nrm;
@@ -653,26 +624,47 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
                 *x /= nrm;
             }
         }
-        // Rows of A R⁻¹, normalised.
+        // Rows of A R⁻¹, normalised. Row `a R⁻¹` is the sum of `a_i` times row `i` of
+        // `R⁻¹`, which costs `n − i`: a row that differs from the previous one in few
+        // or late entries (the upper and lower soft bounds of one output differ only
+        // in the sign of the slack, the last variable) is built as the previous row
+        // plus the difference instead, whichever is cheaper. A non-finite entry makes
+        // the norm non-finite.
+        let mut prev = [0.0; NZ];
         for g in 0..m {
-            let mut row = [0.0; NZ];
+            let a = &qp.a[g];
+            let a_prev = &qp.a[g.saturating_sub(1)];
+            let (mut direct, mut delta) = (0, 0);
             for i in 0..n {
-                let a = qp.a[g][i];
-                if !a.is_finite() {
-                    return Err(MpcError::NonFiniteData("constraint matrix"));
+                direct += (a[i] != 0.0) as usize * (n - i);
+                delta += (a[i] != a_prev[i]) as usize * (n - i);
+            }
+            let mut row = [0.0; NZ];
+            if g > 0 && delta < direct {
+                row[..n].copy_from_slice(&prev[..n]);
+                for i in 0..n {
+                    let d = a[i] - a_prev[i];
+                    if d != 0.0 {
+                        axpy(d * self.rn[i], &self.rs[i][i..n], &mut row[i..n]);
+                    }
                 }
-                if a != 0.0 {
-                    axpy(a * self.rn[i], &self.rs[i][i..n], &mut row[i..n]);
+            } else {
+                for i in 0..n {
+                    if a[i] != 0.0 {
+                        axpy(a[i] * self.rn[i], &self.rs[i][i..n], &mut row[i..n]);
+                    }
                 }
             }
             let nrm = libm::sqrt(dot(&row[..n], &row[..n]));
-            self.mn[g] = nrm;
-            if nrm > 0.0 {
-                for x in &mut row[..n] {
-                    *x /= nrm;
-                }
+            if !nrm.is_finite() {
+                return Err(MpcError::NonFiniteData("constraint matrix"));
             }
-            self.ms[g] = row;
+            self.mn[g] = nrm;
+            let inv = if nrm > 0.0 { 1.0 / nrm } else { 0.0 };
+            for (x, r) in self.ms[g][..n].iter_mut().zip(&row[..n]) {
+                *x = r * inv;
+            }
+            prev = row;
         }
         // Clear the factor scratch and rebuild the kept working set.
         for row in self.l.iter_mut().take(n) {
@@ -789,9 +781,38 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
     }
 }
 
+/// `aᵀ b` over the shorter length, with four partial sums: a single running sum is
+/// bound by the latency of the floating-point add, four keep the adder busy (and map
+/// onto SIMD lanes). The grouping is fixed, so results are deterministic.
 #[inline]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    let mut acc = [0.0; 4];
+    for (x, y) in ca.zip(cb) {
+        acc[0] += x[0] * y[0];
+        acc[1] += x[1] * y[1];
+        acc[2] += x[2] * y[2];
+        acc[3] += x[3] * y[3];
+    }
+    let mut s = (acc[0] + acc[2]) + (acc[1] + acc[3]);
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
+}
+
+/// Solves `Lᵀ x = b` in place for the unit lower-triangular `L` (strictly lower part
+/// of the leading `x.len()` rows), column by column: each solved entry is subtracted
+/// from the ones above it with one contiguous axpy over a row of `L`.
+#[inline]
+fn back_substitute<const NZ: usize>(l: &[[f64; NZ]; NZ], x: &mut [f64]) {
+    for j in (1..x.len()).rev() {
+        let (head, tail) = x.split_at_mut(j);
+        axpy(-tail[0], &l[j][..j], head);
+    }
 }
 
 #[inline]
