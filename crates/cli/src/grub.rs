@@ -7,8 +7,8 @@
 //! sensors y = [q, p⁺, p⁻] ─► x̂ = [q̇ (filtered difference), q, p⁺, p⁻]
 //!   MRAC (Eq 8–11): q_goal ─► q_ref, q_err, θ, Ω        (MRAC/MPC only)
 //!   model (Eq 1): ẋ = A x + B u + M⁻¹G(q̂)  [− Ω in the q̈ row: Eq 7]
-//!   exact ZOH ─► MPC tracking q_goal over N = 20 steps (box, rate, soft joint
-//!   limits) ─► u
+//!   exact ZOH ─► MPC tracking q_ref (MRAC) or q_goal (nominal) over N = 20 steps
+//!   (box, rate, soft joint limits) ─► u
 //!   [u − Ω g: Eq 12, the input-side variant]
 //! ```
 //!
@@ -111,13 +111,16 @@ impl Default for GrubSetup {
             angle_noise_deg: 0.1,
             pressure_noise_psi: 0.05,
             seed: 1,
-            // Assumed, tuned by hand with no mass as in the paper (it gives no values):
-            // Φ's entries are accelerations of 10–40 rad/s², so Γ|Φ|² — the integral
-            // gain from q_err to Ω — is already large for small Γ.
+            // Assumed, tuned by hand (the paper gives no values): Φ's entries are
+            // accelerations of 10–300 rad/s² (a₁₃p⁺ reaches 270 at 20 psi), so Γ|Φ|²,
+            // the integral gain from q_err to Ω, is large already for small Γ; on this
+            // model the loop goes unstable near Γ = 1e-2.
             mrac_gamma: 1e-3,
             mrac_sigma: 0.05,
-            // ≈0.7 s smoothing of the steps (assumed; Eq 8's α is not given).
-            mrac_alpha: 1.5,
+            // 95 % of a step in 0.6 s, about the loaded MPC loop's own speed (assumed;
+            // Eq 8's α is not given). Slower references make q_err large exactly when
+            // the MPC moves fastest.
+            mrac_alpha: 5.0,
         }
     }
 }
@@ -369,12 +372,13 @@ impl MpcStack {
             drift[0] += mrac.path().drift_offset(omega);
         }
         let d = self.drift_map * drift;
-        // The MPC tracks q_goal; q_ref only smooths the adaptation error (paper A: "the
-        // purpose of q_ref is to smooth out the transition between step changes").
+        // With MRAC the MPC tracks the reference model's q_ref, the trajectory the
+        // adaptation error is measured against (paper A: q_ref "smooths out the
+        // transition between step changes"); nominal MPC tracks q_goal.
         let step = self.mpc.step(
             &x,
             &self.u_prev,
-            Preview::Held(Vector1::new(q_goal)),
+            Preview::Held(Vector1::new(q_ref)),
             Preview::Held(d),
         );
         let mut u = step.u;
@@ -613,6 +617,25 @@ mod tests {
         assert!(r.omega.iter().all(|w| w.is_finite()));
         assert!(r.omega.iter().any(|w| w.abs() > 1e-6), "Ω never moved");
         assert!(r.metrics.goal_error.is_finite());
+    }
+
+    #[test]
+    fn mrac_cuts_the_goal_error_of_a_model_without_the_payload() {
+        // The controller's model has I = 0.01 kg·m² (no tip mass) while the truth
+        // carries 3 lb: nominal MPC is left with a steady offset that MRAC reduces.
+        let wrong = |control| GrubSetup {
+            model_inertia: 0.01,
+            ..setup(control)
+        };
+        let nominal = run_grub(&wrong(GrubControl::Mpc)).unwrap().metrics;
+        let adaptive = run_grub(&wrong(GrubControl::MracMpc(OmegaPath::PredictionModel)))
+            .unwrap()
+            .metrics;
+        assert!(nominal.goal_error > deg_to_rad(2.0), "{nominal:?}");
+        assert!(
+            adaptive.goal_error < 0.8 * nominal.goal_error,
+            "{adaptive:?} vs {nominal:?}"
+        );
     }
 
     #[test]

@@ -45,6 +45,9 @@ enum Command {
         /// MRAC leakage σ (all parameters).
         #[arg(long)]
         sigma: Option<f64>,
+        /// MRAC reference-model rate α, 1/s.
+        #[arg(long)]
+        alpha: Option<f64>,
         /// Where to write the MCAP log.
         #[arg(long, default_value = "runs/grub.mcap")]
         out: std::path::PathBuf,
@@ -156,6 +159,7 @@ fn real_main() -> Result<()> {
             seed,
             gamma,
             sigma,
+            alpha,
             out,
         } => {
             let base = GrubSetup::for_control(controller.into());
@@ -165,6 +169,7 @@ fn real_main() -> Result<()> {
                 model_inertia,
                 mrac_gamma: gamma.unwrap_or(base.mrac_gamma),
                 mrac_sigma: sigma.unwrap_or(base.mrac_sigma),
+                mrac_alpha: alpha.unwrap_or(base.mrac_alpha),
                 ..base
             })?;
             let path = r.write_mcap(&out)?;
