@@ -104,16 +104,20 @@ pub struct ActiveSet<const NZ: usize, const NM: usize> {
     /// Scratch for the general-row scaling and the setup-time refactorisation.
     scratch_g: [f64; NM],
     scratch_ids: [usize; NZ],
+    /// Support of each general row of `A`: `[lo, gap_lo, gap_hi, hi]`, its nonzeros
+    /// lie in `lo..gap_lo` and `gap_hi..hi` (the longest interior run of zeros cut
+    /// out), so that `A z` costs the number of nonzeros, not `m · n`.
+    support: [[usize; 4]; NM],
 }
 
 impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     /// `core::mem::size_of::<ActiveSet<NZ, NM>>()`, spelled out (checked by a test):
     /// `8·(2·NZ² + NM·NZ + 12·NZ + 5·NM + 1)` bytes of floats (`R⁻¹`, `A R⁻¹`, the
-    /// working-set factor and the vectors), `(2·NZ + 4)` words of indices, the
+    /// working-set factor and the vectors), `(2·NZ + 4·NM + 4)` words of indices, the
     /// 32-byte settings and `2·NZ + NM` flag bytes, rounded up to 8.
     pub const MEMORY_BYTES: usize = {
         let floats = 2 * NZ * NZ + NM * NZ + 12 * NZ + 5 * NM + 1;
-        let words = 2 * NZ + 4;
+        let words = 2 * NZ + 4 * NM + 4;
         let settings = 32;
         let flags = 2 * NZ + NM;
         let raw = floats * 8 + words * core::mem::size_of::<usize>() + settings + flags;
@@ -154,6 +158,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             y_g: [0.0; NM],
             scratch_g: [0.0; NM],
             scratch_ids: [0; NZ],
+            support: [[0; 4]; NM],
         }
     }
 
@@ -204,6 +209,15 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         } else {
             dot(&self.ms[c - NZ][..n], &x[..n])
         }
+    }
+
+    /// `A_g x` for general row `g` of `a` (the `A` given to the last setup), over its
+    /// support only.
+    #[inline]
+    fn a_dot(&self, a: &[[f64; NZ]; NM], g: usize, x: &[f64; NZ]) -> f64 {
+        let [lo, glo, ghi, hi] = self.support[g];
+        let a = &a[g];
+        dot(&a[lo..glo], &x[lo..glo]) + dot(&a[ghi..hi], &x[ghi..hi])
     }
 
     #[inline]
@@ -426,14 +440,21 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     }
 
     /// The most violated row not in `W`, by more than `primal_tol`.
-    fn most_violated(&self) -> Option<(usize, bool)> {
+    ///
+    /// The simple rows give `R⁻¹ w` on the way (`(R⁻¹ w)_i = ‖row i‖ · m_i·w`), and a
+    /// general row's value is `M_g w = A_g (R⁻¹ w) / ‖A_g R⁻¹‖`: `A` is sparse (rate
+    /// rows have two entries) where `M` is dense, so this is cheaper than `M w`.
+    fn most_violated(&self, qp: &DenseQp<NZ, NM>) -> Option<(usize, bool)> {
+        let n = self.n;
         let mut worst = -self.settings.primal_tol;
         let mut pick = None;
-        for i in 0..self.n {
+        let mut u = [0.0; NZ];
+        for i in 0..n {
+            let val = self.row_dot(i, &self.w);
+            u[i] = self.rn[i] * val;
             if self.in_ws_s[i] {
                 continue;
             }
-            let val = self.row_dot(i, &self.w);
             if self.hi_s[i] - val < worst {
                 worst = self.hi_s[i] - val;
                 pick = Some((i, true));
@@ -446,7 +467,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             if self.in_ws_g[g] || self.mn[g] == 0.0 {
                 continue;
             }
-            let val = dot(&self.ms[g][..self.n], &self.w[..self.n]);
+            let val = self.a_dot(&qp.a, g, &u) / self.mn[g];
             if self.hi_g[g] - val < worst {
                 worst = self.hi_g[g] - val;
                 pick = Some((g + NZ, true));
@@ -504,7 +525,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             } else {
                 let g = c - NZ;
                 let b = if self.upper[i] { qp.bu[g] } else { qp.bl[g] };
-                (b, dot(&qp.a[g][..n], &self.z[..n]), self.mn[g])
+                (b, self.a_dot(&qp.a, g, &self.z), self.mn[g])
             };
             self.fwd[i] =
                 -((b - az) / nrm + self.row_dot(c, &t)) - dot(&self.l[i][..i], &self.fwd[..i]);
@@ -604,24 +625,34 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
                 return Err(MpcError::NotPositiveDefinite);
             }
             let djj = libm::sqrt(d);
+            let inv = 1.0 / djj;
             self.l[j][j] = djj;
             for i in j + 1..n {
                 let x = 0.5 * (qp.h[i][j] + qp.h[j][i]) * s - dot(&self.l[i][..j], &self.l[j][..j]);
-                self.l[i][j] = x / djj;
+                self.l[i][j] = x * inv;
             }
         }
-        // R⁻¹ = (Lc⁻¹)ᵀ: row i of R⁻¹ is column i of Lc⁻¹ (forward substitution).
-        for i in 0..n {
-            let row = &mut self.rs[i];
-            row[..i].fill(0.0);
-            row[i] = 1.0 / self.l[i][i];
-            for k in i + 1..n {
-                row[k] = -dot(&self.l[k][i..k], &row[i..k]) / self.l[k][k];
+        // R⁻¹ from R R⁻¹ = I with R = Lcᵀ, bottom row first: row i of R⁻¹ is
+        // (e_i − Σ_{t>i} R_it · row t) / R_ii, a sum of contiguous rows (axpys, whose
+        // entries are independent) rather than a chain of dot products. The factor
+        // 1 / R_ii cancels in the normalisation and only enters the norm.
+        for i in (0..n).rev() {
+            let mut row = [0.0; NZ];
+            row[i] = 1.0;
+            for t in i + 1..n {
+                axpy(
+                    -self.l[t][i] * self.rn[t],
+                    &self.rs[t][t..n],
+                    &mut row[t..n],
+                );
             }
             let nrm = libm::sqrt(dot(&row[i..n], &row[i..n]));
-            self.rn[i] = nrm;
-            for x in &mut row[i..n] {
-                *x /= nrm;
+            self.rn[i] = nrm / self.l[i][i];
+            let inv = 1.0 / nrm;
+            let out = &mut self.rs[i];
+            out[..i].fill(0.0);
+            for (x, r) in out[i..n].iter_mut().zip(&row[i..n]) {
+                *x = r * inv;
             }
         }
         // Rows of A R⁻¹, normalised. Row `a R⁻¹` is the sum of `a_i` times row `i` of
@@ -634,11 +665,29 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
         for g in 0..m {
             let a = &qp.a[g];
             let a_prev = &qp.a[g.saturating_sub(1)];
+            // Costs of both ways, and the support of the row (first and last nonzero,
+            // longest interior run of zeros).
             let (mut direct, mut delta) = (0, 0);
+            let (mut first, mut last, mut gap) = (usize::MAX, 0, (0, 0));
             for i in 0..n {
-                direct += (a[i] != 0.0) as usize * (n - i);
                 delta += (a[i] != a_prev[i]) as usize * (n - i);
+                if a[i] != 0.0 {
+                    direct += n - i;
+                    if first == usize::MAX {
+                        first = i;
+                    } else if i - last - 1 > gap.1 - gap.0 {
+                        gap = (last + 1, i);
+                    }
+                    last = i;
+                }
             }
+            self.support[g] = if first == usize::MAX {
+                [0; 4]
+            } else if gap.1 > gap.0 {
+                [first, gap.0, gap.1, last + 1]
+            } else {
+                [first, last + 1, last + 1, last + 1]
+            };
             let mut row = [0.0; NZ];
             if g > 0 && delta < direct {
                 row[..n].copy_from_slice(&prev[..n]);
@@ -693,16 +742,22 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
             let a = self.rn[i] * qp.f[i] * self.obj_scale;
             axpy(a, &self.rs[i][i..n], &mut self.v[i..n]);
         }
-        // Least-distance bounds.
+        // Least-distance bounds; `M_g v = A_g R⁻¹ v / ‖A_g R⁻¹‖` as in `most_violated`.
         let mut consistent = true;
+        let mut u = [0.0; NZ];
         for i in 0..n {
             let shift = dot(&self.rs[i][i..n], &self.v[i..n]);
+            u[i] = self.rn[i] * shift;
             self.lo_s[i] = qp.lb[i] / self.rn[i] + shift;
             self.hi_s[i] = qp.ub[i] / self.rn[i] + shift;
             consistent &= qp.lb[i] <= qp.ub[i];
         }
         for g in 0..m {
-            self.scratch_g[g] = dot(&self.ms[g][..n], &self.v[..n]);
+            self.scratch_g[g] = if self.mn[g] > 0.0 {
+                self.a_dot(&qp.a, g, &u) / self.mn[g]
+            } else {
+                0.0
+            };
         }
         for g in 0..m {
             let nrm = self.mn[g];
@@ -735,7 +790,7 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
             }
             self.lam[..self.n_active].copy_from_slice(&self.lam_star[..self.n_active]);
             self.primal_from_lam();
-            match self.most_violated() {
+            match self.most_violated(qp) {
                 None => {
                     status = SolveStatus::Optimal;
                     break;

@@ -7,9 +7,9 @@
 //!
 //! | alias | plant | NX NU NY | N | N_u ≤ | NZ | NM | `Mpc` bytes | of which solver |
 //! |---|---|---|---|---|---|---|---|---|
-//! | [`GrubMpc`] | Grub (paper A), y = q | 4 2 1 | 20 | 20 | 41 | 78 | 102 960 | 60 424 |
-//! | [`AnkleMpc`] | one CARR muscle (paper B Eq 8), y = length | 2 1 1 | 10 | 10 | 11 | 29 | 11 720 | 7 008 |
-//! | [`JointMpc`] | one King Louie joint (Coupling-Torque MPC), y = q_i | 4 2 1 | 10 | 10 | 21 | 38 | 29 360 | 17 464 |
+//! | [`GrubMpc`] | Grub (paper A), y = q | 4 2 1 | 20 | 20 | 41 | 78 | 105 456 | 62 920 |
+//! | [`AnkleMpc`] | one CARR muscle (paper B Eq 8), y = length | 2 1 1 | 10 | 10 | 11 | 29 | 12 648 | 7 936 |
+//! | [`JointMpc`] | one King Louie joint (Coupling-Torque MPC), y = q_i | 4 2 1 | 10 | 10 | 21 | 38 | 30 576 | 18 680 |
 //! | [`TinyBenchMpc`] | TinyMPC's benchmark size, y = x | 10 4 10 | 10 | 10 | 40 | 0 | 55 504 | 30 232 |
 //!
 //! Byte counts are `core::mem::size_of` on 64-bit targets (checked by a test); the
@@ -36,11 +36,11 @@ pub type JointMpc = Mpc<4, 2, 1, 10, 21, 38>;
 pub type TinyBenchMpc = Mpc<10, 4, 10, 10, 40, 0>;
 
 /// `size_of::<GrubMpc>()` on 64-bit targets.
-pub const GRUB_MPC_BYTES: usize = 102_960;
+pub const GRUB_MPC_BYTES: usize = 105_456;
 /// `size_of::<AnkleMpc>()` on 64-bit targets.
-pub const ANKLE_MPC_BYTES: usize = 11_720;
+pub const ANKLE_MPC_BYTES: usize = 12_648;
 /// `size_of::<JointMpc>()` on 64-bit targets.
-pub const JOINT_MPC_BYTES: usize = 29_360;
+pub const JOINT_MPC_BYTES: usize = 30_576;
 /// `size_of::<TinyBenchMpc>()` on 64-bit targets.
 pub const TINY_BENCH_MPC_BYTES: usize = 55_504;
 
