@@ -209,11 +209,14 @@ pub struct KingLouieMracTuning {
 
 impl Default for KingLouieMracTuning {
     /// Assumed, tuned with no mass as the paper did: α = 1.5 1/s (≈2 s to 95 % of a
-    /// step), Γ = 0.5, σ = 0.05.
+    /// step), Γ = 1e-4, σ = 0.05. Eq 14's entries are state times model gains (up to
+    /// ≈250 1/s² times the angle), so Ω acts as a state feedback in the q̈ row; on this
+    /// model every Γ ≥ 2e-4 tried degraded tracking (Γ = 0 is nominal), hence the
+    /// small default.
     fn default() -> Self {
         KingLouieMracTuning {
             alpha: 1.5,
-            gamma: 0.5,
+            gamma: 1e-4,
             sigma: 0.05,
         }
     }
@@ -963,6 +966,202 @@ mod tests {
             m[2].rise_time,
             r.solver_failures
         )
+    }
+
+    fn short_steps() -> KingLouieGoals {
+        KingLouieGoals::Steps {
+            goals_deg: vec![[0.0, 0.0, 0.0], [20.0, -20.0, 30.0], [-10.0, 25.0, -20.0]],
+            hold: 8.0,
+        }
+    }
+
+    #[test]
+    fn nominal_ct_mpc_reaches_the_step_goals_within_the_limits() {
+        let setup = KingLouieSetup {
+            goals: short_steps(),
+            ..KingLouieSetup::default()
+        };
+        let r = run_king_louie(&setup).unwrap();
+        assert_eq!(r.solver_failures, 0);
+        for (l, m) in r.metrics.iter().enumerate() {
+            assert_eq!(m.steps, 3);
+            // Measured 0.1°, 0.1°, 0.1°: the goal is held to well under 0.5°.
+            assert!(m.goal_error < deg_to_rad(0.5), "link {}: {m:?}", l + 2);
+            assert!(m.rise_time < 3.0, "link {}: {m:?}", l + 2);
+        }
+        let p_max = 20.0 * PA_PER_PSI;
+        assert!(r
+            .u
+            .iter()
+            .flatten()
+            .all(|p| (0.0..=p_max + 1e-9).contains(p)));
+        for w in r.u.windows(2) {
+            for a in 0..INPUTS {
+                assert!((w[1][a] - w[0][a]).abs() <= setup.du_max * (1.0 + 1e-9));
+            }
+        }
+        // Joint 0 is held by constant commands and stays near 0.
+        assert!(r.u.iter().all(|u| u[0] == r.u[0][0] && u[4] == r.u[0][4]));
+        assert!(r.x.iter().all(|x| x[JOINTS].abs() < deg_to_rad(1.0)));
+    }
+
+    #[test]
+    fn a_payload_event_changes_the_plant_at_its_tick() {
+        let setup = KingLouieSetup {
+            goals: KingLouieGoals::Steps {
+                goals_deg: vec![[0.0; NL]],
+                hold: 6.0,
+            },
+            payload_events: vec![
+                PayloadEvent {
+                    t: 2.0,
+                    payload_kg: PAPER_PAYLOAD_KG,
+                },
+                PayloadEvent {
+                    t: 4.0,
+                    payload_kg: 0.0,
+                },
+            ],
+            ..KingLouieSetup::default()
+        };
+        let r = run_king_louie(&setup).unwrap();
+        let (attach, detach) = (40, 80); // 2 s and 4 s at 20 Hz
+        assert_eq!(r.payload_kg[attach - 1], 0.0);
+        assert_eq!(r.payload_kg[attach], PAPER_PAYLOAD_KG);
+        assert_eq!(r.payload_kg[detach - 1], PAPER_PAYLOAD_KG);
+        assert_eq!(r.payload_kg[detach], 0.0);
+        // The shoulder (link 2) sags after the attach: the gravity torque jumped by
+        // m g × reach ≈ 9 N·m, which the held pressures cannot carry.
+        let q = r.link_angle(0);
+        assert!(q[attach - 1].abs() < deg_to_rad(1.0));
+        assert!(
+            q[attach + 4] < q[attach - 1] - deg_to_rad(2.0),
+            "{:?}",
+            &q[attach..attach + 5]
+        );
+        let mut arm = KingLouie::default();
+        let qs = SVector::<f64, JOINTS>::from_fn(|i, _| r.x[attach][JOINTS + i]);
+        let g0 = arm.chain().gravity(&qs)[1];
+        arm.set_payload(PAPER_PAYLOAD_KG);
+        assert!(arm.chain().gravity(&qs)[1] - g0 > 8.0);
+    }
+
+    #[test]
+    fn mrac_omega_stays_finite_and_bounded() {
+        let r = run_king_louie(&KingLouieSetup {
+            control: KingLouieControl::MracMpc(OmegaPath::PredictionModel),
+            goals: short_steps(),
+            disturbance_gain: 0.0,
+            ..KingLouieSetup::default()
+        })
+        .unwrap();
+        assert!(r.omega.iter().flatten().all(|w| w.is_finite()));
+        assert!(
+            r.omega.iter().flatten().any(|w| w.abs() > 1e-6),
+            "Ω never moved"
+        );
+        // Bounded (measured peak 162 rad/s²): Eq 14's pressure entries of the light
+        // distal links reach ≈1000 rad/s², so Ω is bounded well below them. With
+        // Γ = 1e-3 the peak is ≈4e4 rad/s²: the adaptation destabilises.
+        let peak = r.omega.iter().flatten().fold(0.0f64, |m, w| m.max(w.abs()));
+        assert!(peak < 500.0, "peak Ω {peak}");
+        assert!(r.theta.iter().all(|t| t.is_finite()) && r.theta.amax() > 0.0);
+        // A loaded trial starts from the saved θ.
+        let from = run_king_louie(&KingLouieSetup {
+            control: KingLouieControl::MracMpc(OmegaPath::PredictionModel),
+            goals: KingLouieGoals::Steps {
+                goals_deg: vec![[0.0; NL]],
+                hold: 0.1,
+            },
+            theta0: Some(r.theta),
+            mrac: KingLouieMracTuning {
+                gamma: 0.0,
+                ..KingLouieMracTuning::default()
+            },
+            payload_kg: PAPER_PAYLOAD_KG,
+            ..KingLouieSetup::default()
+        })
+        .unwrap();
+        assert_eq!(from.theta, r.theta);
+    }
+
+    #[test]
+    fn bad_setups_name_the_field() {
+        let cases: [(KingLouieSetup, &str); 4] = [
+            (
+                KingLouieSetup {
+                    payload_kg: -1.0,
+                    ..KingLouieSetup::default()
+                },
+                "payload_kg",
+            ),
+            (
+                KingLouieSetup {
+                    payload_events: vec![
+                        PayloadEvent {
+                            t: 5.0,
+                            payload_kg: 1.0,
+                        },
+                        PayloadEvent {
+                            t: 1.0,
+                            payload_kg: 0.0,
+                        },
+                    ],
+                    ..KingLouieSetup::default()
+                },
+                "payload_events",
+            ),
+            (
+                KingLouieSetup {
+                    goals: KingLouieGoals::Steps {
+                        goals_deg: vec![[0.0, f64::NAN, 0.0]],
+                        hold: 1.0,
+                    },
+                    ..KingLouieSetup::default()
+                },
+                "goals",
+            ),
+            (
+                KingLouieSetup {
+                    dt_control: 0.0,
+                    ..KingLouieSetup::default()
+                },
+                "dt_control",
+            ),
+        ];
+        for (setup, field) in cases {
+            let e = run_king_louie(&setup).unwrap_err().to_string();
+            assert!(e.starts_with(field), "{e}");
+        }
+    }
+
+    #[test]
+    fn the_log_holds_every_tick_of_the_run() {
+        let r = run_king_louie(&KingLouieSetup {
+            goals: KingLouieGoals::Steps {
+                goals_deg: vec![[0.0; NL], [10.0, -10.0, 10.0]],
+                hold: 3.0,
+            },
+            ..KingLouieSetup::default()
+        })
+        .unwrap();
+        let path =
+            std::env::temp_dir().join(format!("softctl-king-louie-{}.mcap", std::process::id()));
+        r.write_mcap(&path).unwrap();
+        let state = crate::log::read_topic(&path, "/king_louie/state").unwrap();
+        assert_eq!(state.len(), r.t.len());
+        let k = 77;
+        assert!((state[k].0 - r.t[k]).abs() < 1e-9);
+        assert_eq!(state[k].1["q3_rad"], r.x[k][JOINTS + 2]);
+        let input = crate::log::read_topic(&path, "/king_louie/input").unwrap();
+        assert_eq!(input[k].1["p_minus_des4_pa"], r.u[k][7]);
+        let reference = crate::log::read_topic(&path, "/king_louie/reference").unwrap();
+        assert_eq!(reference[k].1["q_goal2_rad"], r.q_goal[k][0]);
+        let c = crate::log::read_topic(&path, "/king_louie/controller").unwrap();
+        assert_eq!(c[k].1["payload_kg"], 0.0);
+        let m = crate::log::read_topic(&path, "/king_louie/measurement").unwrap();
+        assert_eq!(m[k].1["p_plus2_pa"], r.y[k][5]);
+        std::fs::remove_file(path).unwrap();
     }
 
     #[test]
