@@ -467,6 +467,26 @@ pub struct KingLouieRun {
 }
 
 impl KingLouieRun {
+    /// Paper A's metrics of links 2, 3, 4 on one line, in degrees and seconds.
+    pub fn summary(&self) -> String {
+        let m = &self.metrics;
+        let deg = softctl_plant::units::rad_to_deg;
+        format!(
+            "{}: RMS {:.2} {:.2} {:.2} deg, q_goal error {:.2} {:.2} {:.2} deg, 95% rise {:.2} {:.2} {:.2} s, solver failures {}",
+            self.controller,
+            deg(m[0].rms),
+            deg(m[1].rms),
+            deg(m[2].rms),
+            deg(m[0].goal_error),
+            deg(m[1].goal_error),
+            deg(m[2].goal_error),
+            m[0].rise_time,
+            m[1].rise_time,
+            m[2].rise_time,
+            self.solver_failures
+        )
+    }
+
     /// Angle of link `l` (0 = link 2) at every tick, rad.
     pub fn link_angle(&self, l: usize) -> Vec<f64> {
         self.x.iter().map(|x| x[JOINTS + LINKS[l]]).collect()
@@ -948,25 +968,6 @@ fn as_refs(v: &[(String, String)]) -> Vec<(&str, &str)> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use softctl_plant::units::rad_to_deg;
-
-    fn table(r: &KingLouieRun) -> String {
-        let m = &r.metrics;
-        format!(
-            "{}: rms {:.2} {:.2} {:.2} deg, q_goal {:.2} {:.2} {:.2} deg, rise {:.2} {:.2} {:.2} s, failures {}",
-            r.controller,
-            rad_to_deg(m[0].rms),
-            rad_to_deg(m[1].rms),
-            rad_to_deg(m[2].rms),
-            rad_to_deg(m[0].goal_error),
-            rad_to_deg(m[1].goal_error),
-            rad_to_deg(m[2].goal_error),
-            m[0].rise_time,
-            m[1].rise_time,
-            m[2].rise_time,
-            r.solver_failures
-        )
-    }
 
     fn short_steps() -> KingLouieGoals {
         KingLouieGoals::Steps {
@@ -1162,69 +1163,5 @@ mod tests {
         let m = crate::log::read_topic(&path, "/king_louie/measurement").unwrap();
         assert_eq!(m[k].1["p_plus2_pa"], r.y[k][5]);
         std::fs::remove_file(path).unwrap();
-    }
-
-    #[test]
-    #[ignore = "prints the tracking table; run with --release -- --ignored --nocapture"]
-    fn print_tracking_table() {
-        for payload in [0.0, PAPER_PAYLOAD_KG] {
-            for setup in [KingLouieSetup::paper_nominal(), KingLouieSetup::default()] {
-                let r = run_king_louie(&KingLouieSetup {
-                    payload_kg: payload,
-                    ..setup
-                })
-                .unwrap();
-                println!("{payload:.2} kg b = {}: {}", setup_gain(&r), table(&r));
-            }
-            let r = run_king_louie(&KingLouieSetup {
-                payload_kg: payload,
-                control: KingLouieControl::MracMpc(OmegaPath::PredictionModel),
-                ..KingLouieSetup::paper_nominal()
-            })
-            .unwrap();
-            println!(
-                "{payload:.2} kg MRAC from 0: {} theta {:.3}",
-                table(&r),
-                r.theta
-            );
-        }
-    }
-
-    #[test]
-    #[ignore = "diagnostic trace"]
-    fn trace() {
-        let kg: f64 = std::env::var("KG")
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(0.0);
-        let r = run_king_louie(&KingLouieSetup {
-            payload_kg: kg,
-            ..KingLouieSetup::paper_nominal()
-        })
-        .unwrap();
-        for k in (0..r.t.len()).step_by(10) {
-            let x = &r.x[k];
-            println!(
-                "t {:5.1} goal {:6.1} {:6.1} {:6.1} q {:6.1} {:6.1} {:6.1} u+ {:5.1} {:5.1} {:5.1} u- {:5.1} {:5.1} {:5.1} it {:?}",
-                r.t[k],
-                rad_to_deg(r.q_goal[k][0]),
-                rad_to_deg(r.q_goal[k][1]),
-                rad_to_deg(r.q_goal[k][2]),
-                rad_to_deg(x[5]),
-                rad_to_deg(x[6]),
-                rad_to_deg(x[7]),
-                r.u[k][1] / PA_PER_PSI,
-                r.u[k][2] / PA_PER_PSI,
-                r.u[k][3] / PA_PER_PSI,
-                r.u[k][5] / PA_PER_PSI,
-                r.u[k][6] / PA_PER_PSI,
-                r.u[k][7] / PA_PER_PSI,
-                r.iterations[k]
-            );
-        }
-    }
-
-    fn setup_gain(r: &KingLouieRun) -> String {
-        format!("{:.3}", r.disturbance.last().map(|d| d[0]).unwrap_or(0.0))
     }
 }

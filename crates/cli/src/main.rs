@@ -58,6 +58,21 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// One King Louie run: links 2–4 under Coupling-Torque MPC tracking steps.
+    KingLouie {
+        /// The controller.
+        #[arg(long, value_enum, default_value_t = ArmController::Nominal)]
+        controller: ArmController,
+        /// Payload in the gripper, lb (unknown to the controller).
+        #[arg(long, default_value_t = 0.0)]
+        payload_lb: f64,
+        /// Seed of the sensor noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Where to write the MCAP log.
+        #[arg(long, default_value = "runs/king_louie.mcap")]
+        out: std::path::PathBuf,
+    },
     /// Print the King Louie arm as URDF (for Foxglove, RViz and other tools).
     Urdf {
         /// Payload in the gripper, lb (0–3 in paper A).
@@ -89,6 +104,17 @@ impl From<Controller> for GrubControl {
             Controller::MracInput => GrubControl::MracMpc(OmegaPath::Input),
         }
     }
+}
+
+/// Controllers of King Louie.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum ArmController {
+    /// Paper A's Coupling-Torque MPC (Eq 6), no payload in its model.
+    PaperNominal,
+    /// Coupling-Torque MPC with an offset-free acceleration-bias estimate.
+    Nominal,
+    /// MRAC/MPC, Ω in the prediction model (Eq 7) with the Eq 14 regressor.
+    MracMpc,
 }
 
 fn print_grub(r: &softctl_cli::grub::GrubRun, path: &std::path::Path) {
@@ -208,6 +234,33 @@ fn real_main() -> Result<()> {
                     p_rise
                 );
             }
+        }
+        Command::KingLouie {
+            controller,
+            payload_lb,
+            seed,
+            out,
+        } => {
+            use softctl_cli::king_louie::{run_king_louie, KingLouieControl, KingLouieSetup};
+            let base = match controller {
+                ArmController::PaperNominal => KingLouieSetup::paper_nominal(),
+                ArmController::Nominal => KingLouieSetup::default(),
+                ArmController::MracMpc => KingLouieSetup {
+                    control: KingLouieControl::MracMpc(
+                        softctl_adapt::mrac::OmegaPath::PredictionModel,
+                    ),
+                    ..KingLouieSetup::paper_nominal()
+                },
+            };
+            let r = run_king_louie(&KingLouieSetup {
+                payload_kg: payload_lb * softctl_plant::units::KG_PER_LB,
+                seed,
+                ..base
+            })?;
+            let path = r.write_mcap(&out)?;
+            println!("King Louie, {payload_lb} lb payload, links 2, 3, 4");
+            println!("{}", r.summary());
+            println!("log: {}", path.display());
         }
         Command::Urdf { payload_lb } => {
             if !payload_lb.is_finite() || payload_lb < 0.0 {
