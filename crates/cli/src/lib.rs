@@ -2,6 +2,7 @@
 //! controllers, the papers' metrics, and reference trajectories. The `softctl`
 //! binary is a thin command-line layer over this library.
 
+pub mod carr;
 pub mod estimate;
 pub mod grub;
 pub mod king_louie;

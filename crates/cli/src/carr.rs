@@ -1,0 +1,1 @@
+//! Paper B's ankle robot (CARR) in closed loop (in progress).
