@@ -9,7 +9,7 @@
 //!
 //! `e^{Ah}` and `F` are computed together by scaling and squaring: both are evaluated
 //! by their Taylor series at `τ = h / 2^s`, with `s` chosen so that `‖A τ‖₁ ≤ 1/2`
-//! (24 terms: truncation below 1e-30 relative), then doubled `s` times with
+//! (summed until a term falls below 1e-18, at most 24 terms), then doubled `s` times with
 //! `E(2τ) = E(τ)²` and `F(2τ) = (I + E(τ)) F(τ)`. Unlike the augmented-matrix form
 //! `exp([[A, B, d], [0, 0, 0]] h)` this needs no `NX + NU + 1` sized matrix, which
 //! stable const generics cannot express, and it works for singular `A` (integrators).
@@ -66,6 +66,12 @@ pub fn expm_and_integral<const N: usize>(
         term = term * at / k as f64;
         e += term;
         f += term / (k + 1) as f64;
+        // ‖Aτ‖ ≤ ½ makes the remaining terms a geometric tail below the current one:
+        // once it is under the rounding of E's entries (≥ 1 − ½ on the diagonal) the
+        // sum is complete in double precision.
+        if term.iter().all(|v| v.abs() < 1e-18) {
+            break;
+        }
     }
     f *= tau;
     for _ in 0..squarings {
