@@ -40,6 +40,23 @@
 //! See [`Experiment`]. Metrics are taken on the measured angles (encoder noise
 //! included), per axis: RMSE, peak error, percentage overshoot (`None` for an axis held
 //! at 0); the ILC's first 1 (2 for the rapid experiments) wavelengths are left out.
+//!
+//! # What the simulated plant shows (honest differences from the hardware)
+//! - The simulated muscles are far more sensitive than the hardware's: ±0.35 V moves
+//!   the plate ±0.2 rad, so the paper's ±2 V excitation swings the scaled lengths over
+//!   2.2–10.5 (signal RMS 3.5), where the plant is strongly nonlinear. Eq 8 fits that
+//!   with RMSE ≈ 1.16 (33 % of the signal) and a static gain `P₃/P₁ ≈ 2.35` per V,
+//!   with `P₁` on the box's 100 s⁻² bound (the data, at 0.05 Hz, fix only the static
+//!   gain and the lag `P₂/P₁` well). A 0.4 V swing inside the experiments' range fits
+//!   to 12 % with gain ≈ 4.6 per V. Table 2's hardware values (gain 0.81 per V,
+//!   `ω_n` 0.74 rad/s) do not describe this plant; upper and lower fits agree because
+//!   the simulated CARR is symmetric, unlike the hardware.
+//! - With the identified model and the disturbance estimate both MPCs track to a few
+//!   mrad and beat the retuned PID on every moving axis; PID with the paper's gains
+//!   read in seconds (T_i = 9 ms < the 50 ms sample) is a saturated limit cycle, and
+//!   ILC with `p = 20` diverges to bang-bang (`p·g ≈ 50`); with `p = 0.5 P₁/P₃` it
+//!   learns, except on the slow axis of the rapid experiments, whose setpoint flips
+//!   sign from one (fast-axis) iteration to the next.
 
 use crate::log::{LogError, McapLog};
 use crate::metrics::{overshoot_percent, peak_error, rms_error};
@@ -165,8 +182,11 @@ pub struct IdentificationSetup {
     pub budget: SwarmBudget,
     /// Seed of the swarm.
     pub swarm_seed: u64,
-    /// Search box of `[P₁, P₂, P₃]` (default `[0, 2]` each, softctl-adapt's default:
-    /// Table 2's values all lie in (0, 1)).
+    /// Search box of `[P₁, P₂, P₃]`. Default `P₁ ∈ [0, 100]`, `P₂ ∈ [0, 50]`,
+    /// `P₃ ∈ [0, 250]` (assumed: the simulated muscles answer within tenths of a second,
+    /// so `ω_n = √P₁` up to 10 rad/s, the regulators' pole, must be admitted; static
+    /// gains `P₃/P₁` up to 2.5 per V then fit inside the box. softctl-adapt's default
+    /// `[0, 2]`, around Table 2's hardware values, pins `P₃` on its bound here).
     pub bounds: Bounds<3>,
     /// Fit deviations from the operating point (default, see the module docs) instead
     /// of the absolute scaled lengths and volts.
@@ -1366,6 +1386,50 @@ pub struct Table4 {
     pub rows: Vec<Table4Row>,
 }
 
+impl Table4 {
+    /// The rows as a Markdown table, angles in rad, each value followed by paper B's
+    /// hardware value in brackets where the paper has the row.
+    pub fn markdown(&self) -> String {
+        use std::fmt::Write;
+        fn os(o: Option<f64>) -> String {
+            o.map_or_else(|| "N/A".to_string(), |v| format!("{v:.1}"))
+        }
+        let mut out = String::from(
+            "| experiment | controller | RMSE x | RMSE y | peak x | peak y | OS x % | OS y % |\n\
+             |---|---|---|---|---|---|---|---|\n",
+        );
+        for r in &self.rows {
+            let p = r.paper();
+            let cell = |ours: String, paper: Option<String>| match paper {
+                Some(v) => format!("{ours} [{v}]"),
+                None => ours,
+            };
+            let num = |v: f64, g: fn(&Table4Row) -> f64| {
+                cell(
+                    format!("{v:.4}"),
+                    p.as_ref().map(|p| format!("{:.4}", g(p))),
+                )
+            };
+            let pct = |v: Option<f64>, g: fn(&Table4Row) -> Option<f64>| {
+                cell(os(v), p.as_ref().map(|p| os(g(p))))
+            };
+            let _ = writeln!(
+                out,
+                "| {} | {} | {} | {} | {} | {} | {} | {} |",
+                r.experiment.name(),
+                r.controller,
+                num(r.rmse[0], |p| p.rmse[0]),
+                num(r.rmse[1], |p| p.rmse[1]),
+                num(r.peak[0], |p| p.peak[0]),
+                num(r.peak[1], |p| p.peak[1]),
+                pct(r.overshoot[0], |p| p.overshoot[0]),
+                pct(r.overshoot[1], |p| p.overshoot[1]),
+            );
+        }
+        out
+    }
+}
+
 /// Runs Table 3's five experiments under every controller of `options` and returns
 /// Table 4's rows (angles in rad). The models are identified (or taken) once.
 pub fn table4(options: &Table4Options) -> Result<Table4, SetupError> {
@@ -1597,6 +1661,24 @@ mod tests {
         assert_eq!(input.len(), r.t.len());
         assert_eq!(input[k].1["v2_v"], r.u[k][1]);
         std::fs::remove_file(path).unwrap();
+    }
+
+    #[test]
+    fn the_table_prints_the_paper_values_beside_ours() {
+        let t = Table4 {
+            identification: None,
+            models: CarrModels::TABLE2,
+            rows: vec![Table4Row {
+                rmse: [0.001, 0.002],
+                ..paper_table4()[2].clone()
+            }],
+        };
+        let md = t.markdown();
+        assert!(
+            md.contains("| X axis | MPC single | 0.0010 [0.0294] | 0.0020 [0.0112] |"),
+            "{md}"
+        );
+        assert!(md.contains("8.6 [8.6] | N/A [N/A] |"), "{md}");
     }
 
     #[test]
