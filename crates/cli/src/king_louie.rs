@@ -2,22 +2,24 @@
 //! goals on links 2–4 under Coupling-Torque MPC (Eq 6), nominal or with MRAC (Eq 7–14),
 //! with a payload that can be attached and removed during the run.
 //!
-//! One control tick:
+//! One control tick (100 Hz):
 //!
 //! ```text
 //! sensors y = [q₁…₄, p⁺₁…₄, p⁻₁…₄] ─► x̂ = [q̇ (filtered differences), q, p⁺, p⁻]
-//!   arm model at x̂ (Eq 1): ẋ = A(x̂) x + B u + d(x̂)      (controller's arm: no payload)
-//!   per controlled joint i (0-based 1, 2, 3 = links 2, 3, 4):
-//!     d_i = Σ_{j≠i} A_ij x̂_j + g_i, held over the horizon           (Eq 6)
+//!   arm model at x̂ (Eq 1): M q̈ + (C + K_d) q̇ + K_p q + G = K_γ⁺ p⁺ − K_γ⁻ p⁻
+//!                                                          (controller's arm: no payload)
+//!   per controlled joint i (0-based 1, 2, 3 = links 2, 3, 4), the split (Eq 6):
+//!     M_ii q̈_i + (C_ii + K_d) q̇_i + K_p q_i = K_γ⁺ p⁺_i − K_γ⁻ p⁻_i − τ_c,i,
+//!     τ_c,i = g_i + Σ_{j≠i} C_ij q̇_j, held over the horizon  ([`JointSplit::QuasiStatic`])
 //!     [+ b̂_i: offset-free disturbance estimate, see below]
 //!     [− Ω_i from MRAC (Eq 8–11, regressor Eq 14) in the q̈ row]   (Eq 7, MRAC/MPC)
-//!     exact ZOH ─► MPC over N = 30 steps of 50 ms (box, rate and soft joint limits)
+//!     exact ZOH ─► MPC over N = 150 steps of 10 ms, N_u = 10 moves (box and rate limits)
 //!   joint 0 (link 1, about the vertical): constant commands, see [`HOLD_PRESSURE`]
 //! ```
 //!
 //! # What "nominal" includes
 //! Nominal CT-MPC is Eq 6 on the controller's model of the arm *without* payload, with
-//! the coupling drift held over the horizon, and — when
+//! the coupling torque held over the horizon, and — when
 //! [`KingLouieSetup::disturbance_gain`] is non-zero — an offset-free disturbance
 //! estimate: a constant acceleration bias `b̂_i` per joint, updated every tick from the
 //! last one-step prediction error of the joint angle (`b̂ ← b̂ + L e / F₂₁`, with `F` the
@@ -27,13 +29,61 @@
 //! (`disturbance_gain = 0`, [`KingLouieSetup::paper_nominal`]). MRAC/MPC runs without
 //! it by default: Ω is the paper's offset-free mechanism.
 //!
-//! # Rates and horizon
-//! The public controller runs at 300 Hz with `N = 10` (33 ms of preview), but the
-//! pressure loops of joints 1–2 have a 0.77 s time constant (α = 1.31 1/s): a horizon
-//! much shorter than that cannot see the effect of a pressure command on the angle, so
-//! the plan saturates and the loop rings. Here the controller runs at 20 Hz with
-//! `N = 30` (1.5 s, two pressure time constants) and a control horizon of 10 moves
-//! (assumed: tuned on this model; see [`ArmCtMpc`] for the sizes).
+//! # Why this split, rate and horizon (assumed: measured on this model)
+//! The truth arm's mechanical modes (16-state linearisation at `q = 0`) are a shoulder
+//! pair at 5.5 rad/s, ζ = 0.29 with no payload and 3.1 rad/s, ζ = 0.16 with 3 lb
+//! (the ≈2 s oscillation the old controller fell into), plus *overdamped* real modes
+//! (−10, −11, −120, −1290 1/s; with 3 lb −10, −12, −59, −714): the distal links have
+//! no resonance above the control band to resolve. The 44 and 98 rad/s "modes" of the
+//! first version were those of [`JointSplit::Blocks`]' per-joint models, whose own
+//! blocks are rows of `M⁻¹` (link 2: −M⁻¹₂₂ K_p ⇒ 16 rad/s where the arm has 5.5).
+//! That split also puts `Σ_{j≠i} (M⁻¹)_ij (K_γ⁺ p⁺_j − K_γ⁻ p⁻_j − G_j …)` into the held
+//! drift: terms of hundreds of rad/s² that cancel only when the model's gravity is
+//! right, so with an unknown 3 lb (≈9 N·m at the shoulder) the held drift is wrong by
+//! `M⁻¹`'s off-diagonals (≈50–300 kg⁻¹m⁻²) times newton-metres. [`JointSplit::Torque`]
+//! removes the first problem (`M_ii` gives 6.2 rad/s for link 2) but keeps the second
+//! through `M_ij q̈_j` with `q̈_j` from the wrong model. [`JointSplit::QuasiStatic`]
+//! takes the other joints' accelerations as zero over the horizon (as the held drift
+//! already takes their velocities as constant), so a payload error enters only as the
+//! gravity torque it is. Measured (steps of [`STEP_GOALS_DEG`], seed 1, q_goal error of
+//! links 2–4, deg):
+//!
+//! | controller, rate, split | 0 lb | 3 lb |
+//! |---|---|---|
+//! | paper-nominal, 20 Hz, N = 30, blocks (first version) | 0.55 0.17 0.07 | 60 21 6.6 (limit cycle) |
+//! | nominal + estimate, 20 Hz, N = 30, blocks | 0.10 0.07 0.06 | 50 19 5.3 (limit cycle) |
+//! | paper-nominal, 100 Hz, N = 150, blocks | 0.15 0.09 0.03 | 50 18 6.3 (limit cycle) |
+//! | nominal + estimate, 100 Hz, N = 150, blocks | 0.09 0.03 0.05 | 30 14 5.5 (limit cycle) |
+//! | paper-nominal, 100 Hz, torque | 0.68 0.79 0.10 | 45 14 7.7 (limit cycle) |
+//! | nominal + estimate, 100 Hz, torque | 0.18 0.09 0.05 | 0.27 0.18 0.08 |
+//! | **paper-nominal, 100 Hz, quasi-static** | 0.11 0.04 0.04 | 35 18 6.3 (settled sag) |
+//! | **nominal + estimate, 100 Hz, quasi-static** | 0.15 0.06 0.06 | 0.58 0.24 0.11 |
+//!
+//! (100 Hz rows with Q = 50, R_Δ = 100 /psi²; at 20 Hz with the blocks split only
+//! R_Δ ≥ 1000 /psi², 5–6 s rises, avoided the limit cycle, still 4–10° off with 3 lb.)
+//! So the rate alone does not fix the payload; the split does (the quasi-static split
+//! at 20 Hz, `N = 30` was not measured).
+//! Paper-nominal with 3 lb is stable but sags by the unmodelled gravity torque over
+//! the joint stiffness (≈9 N·m / 12.3 N·m/rad ≈ 40°): Eq 6 alone has no integral
+//! action; the paper's hardware, 8.66°, had a model nearer its truth.
+//!
+//! - 100 Hz (assumed: the public node runs at 300 Hz; 100 Hz is the slowest of the
+//!   rates tried at which the estimate absorbs the 3 lb, and keeps a 300 s run at
+//!   ≈5 s in release).
+//! - `N = 150` (1.5 s): two time constants of the slow pressure loops of joints 1–2
+//!   (α = 1.31 1/s); a horizon much shorter than that cannot see a pressure command's
+//!   effect on the angle (at 100 Hz with `N = 30` the loop rang: 27° q_goal error).
+//! - `N_u = 10` moves (0.1 s), then held: the QP stays 20 variables × 18 rate rows.
+//!   `N_u = 5` costs 2.7× less and gives 0.87/0.44/0.18° with 3 lb.
+//! - No soft joint-limit rows: at `N = 150` they would be 300 rows per joint and
+//!   double the step cost; the goals stay within ±30°, the plant has its end stops,
+//!   and no run here came within 60° of the ±120° limits with them on (identical
+//!   results with and without).
+//! - Q = 50 /rad² per step, terminal 500, R_Δ = 100 /psi² per move, rate limit
+//!   0.6 psi per tick (60 psi/s, as before). R_Δ = 30 is a little faster, 1000 slower
+//!   with 3 lb (2.9° on link 2).
+//! - Estimate gain L = 0.3 (L = 0.1: 0.25/0.46/0.23° with 3 lb; 0.6: 1.3/0.36/0.15°).
+//! - Velocity filter τ = 0.05 s (τ = 0.02: 8° on link 2 with 3 lb, from noise).
 
 use crate::estimate::VelocityFilter;
 use crate::log::{LogError, McapLog};
@@ -55,15 +105,16 @@ use std::path::{Path, PathBuf};
 pub const LINKS: [usize; 3] = [1, 2, 3];
 /// Number of controlled links.
 pub const NL: usize = 3;
-/// Prediction horizon, samples (1.5 s at the default 20 Hz; see the module docs).
-pub const HORIZON: usize = 30;
-/// Control horizon, moves (assumed: 10 free moves over 0.5 s, then held).
+/// Prediction horizon, samples (1.5 s at the default 100 Hz; see the module docs).
+pub const HORIZON: usize = 150;
+/// Largest control horizon, moves ([`KingLouieSetup::control_horizon`] ≤ this).
 pub const CONTROL_HORIZON: usize = 10;
-/// Decision capacity: 2 inputs × 10 moves + 1 joint-limit slack.
-pub const NZ: usize = 2 * CONTROL_HORIZON + 1;
-/// Row capacity: 2 × 9 rate rows + 2 × 30 soft joint-limit rows.
-pub const NM: usize = 2 * (CONTROL_HORIZON - 1) + 2 * HORIZON;
-/// The Coupling-Torque MPC of this module: 3 joints, `N = 30`, `N_u = 10` (sized as
+/// Decision capacity: 2 inputs × [`CONTROL_HORIZON`] moves (no joint-limit slack).
+pub const NZ: usize = 2 * CONTROL_HORIZON;
+/// Row capacity: 2 × ([`CONTROL_HORIZON`] − 1) rate rows (soft joint limits would add
+/// `2 · HORIZON` = 300 rows; see the module docs for why they are off).
+pub const NM: usize = 2 * (CONTROL_HORIZON - 1);
+/// The Coupling-Torque MPC of this module: 3 joints, `N = 150`, `N_u ≤ 10` (sized as
 /// `softctl_mpc::shapes` explains).
 pub type ArmCtMpc = CouplingTorqueMpc<NL, HORIZON, NZ, NM>;
 /// Eq 14's MRAC: 10 parameters for each of links 2–4.
@@ -182,16 +233,16 @@ pub struct KingLouieWeights {
 }
 
 impl Default for KingLouieWeights {
-    /// Assumed, tuned by hand on this model (as the Grub's): a 1° error weighs as much
-    /// as a 1.3 psi move; a terminal weight of 10 steps' worth pulls the plan onto the
-    /// goal by the horizon's end.
+    /// Assumed, tuned by hand on this model at 100 Hz (module docs): Q = 50 /rad² per
+    /// step, a 1° error weighs as much as a 0.4 psi move (R_Δ = 100 /psi²); a terminal
+    /// weight of 10 steps' worth pulls the plan onto the goal by the horizon's end.
     fn default() -> Self {
         let psi2 = PA_PER_PSI * PA_PER_PSI;
         KingLouieWeights {
             q: 50.0,
             q_terminal: 500.0,
             r: 1e-3 / psi2,
-            r_delta: 10.0 / psi2,
+            r_delta: 100.0 / psi2,
         }
     }
 }
@@ -209,14 +260,15 @@ pub struct KingLouieMracTuning {
 
 impl Default for KingLouieMracTuning {
     /// Assumed, tuned with no mass as the paper did: α = 1.5 1/s (≈2 s to 95 % of a
-    /// step), Γ = 1e-4, σ = 0.05. Eq 14's entries are state times model gains (up to
-    /// ≈250 1/s² times the angle), so Ω acts as a state feedback in the q̈ row; on this
-    /// model every Γ ≥ 2e-4 tried degraded tracking (Γ = 0 is nominal), hence the
-    /// small default.
+    /// step), Γ = 3e-5, σ = 0.05. Eq 14's entries are state times model gains (up to
+    /// ≈250 1/s² times the angle), so Ω acts as a state feedback in the q̈ row; at
+    /// 100 Hz, Γ = 1e-4 drives link 3 into a limit cycle (q_goal error 10°, Ω peaks
+    /// ≈3000 rad/s²) and Γ = 1e-5 and 3e-5 leave Ω bounded (peaks 23 and 64 rad/s²)
+    /// but already raise links 3–4's q_goal error over Γ = 0 (0.04° → 0.2–0.3°).
     fn default() -> Self {
         KingLouieMracTuning {
             alpha: 1.5,
-            gamma: 1e-4,
+            gamma: 3e-5,
             sigma: 0.05,
         }
     }
@@ -245,6 +297,10 @@ pub struct KingLouieSetup {
     pub goals: KingLouieGoals,
     /// Controller sample time, s (the MPC's horizon is `HORIZON · dt_control`).
     pub dt_control: f64,
+    /// Free moves of each joint's plan, 1–[`CONTROL_HORIZON`] (held after).
+    pub control_horizon: usize,
+    /// Time constant of the velocity filter, s.
+    pub velocity_tau: f64,
     /// Plant RK4 steps per control sample.
     pub substeps: usize,
     /// MPC weights.
@@ -269,8 +325,9 @@ pub struct KingLouieSetup {
 
 impl Default for KingLouieSetup {
     /// Nominal CT-MPC with the disturbance estimate, no payload, [`STEP_GOALS_DEG`],
-    /// 20 Hz control, 1 kHz RK4, 3 psi per tick (60 psi/s, assumed as the Grub's), motion
-    /// tracker noise 0.1° and pressure noise 0.05 psi (assumed).
+    /// 100 Hz control, `N_u = 10`, the quasi-static split (module docs), 1 kHz RK4,
+    /// 0.6 psi per tick (60 psi/s, assumed as the Grub's), velocity filter τ = 0.05 s,
+    /// motion tracker noise 0.1° and pressure noise 0.05 psi (assumed).
     fn default() -> Self {
         KingLouieSetup {
             control: KingLouieControl::Nominal,
@@ -280,11 +337,13 @@ impl Default for KingLouieSetup {
                 goals_deg: STEP_GOALS_DEG.to_vec(),
                 hold: 10.0,
             },
-            dt_control: 0.05,
-            substeps: 50,
+            dt_control: 0.01,
+            control_horizon: CONTROL_HORIZON,
+            velocity_tau: 0.05,
+            substeps: 10,
             weights: KingLouieWeights::default(),
-            du_max: 3.0 * PA_PER_PSI,
-            split: JointSplit::Blocks,
+            du_max: 0.6 * PA_PER_PSI,
+            split: JointSplit::QuasiStatic,
             disturbance_gain: 0.3,
             mrac: KingLouieMracTuning::default(),
             theta0: None,
@@ -387,6 +446,15 @@ impl KingLouieSetup {
         }
         if !positive(self.dt_control) || self.dt_control > self.goals.duration() {
             return Err(invalid("dt_control", "must be finite, > 0 and ≤ the run"));
+        }
+        if !(1..=CONTROL_HORIZON).contains(&self.control_horizon) {
+            return Err(invalid(
+                "control_horizon",
+                format!("must be 1–{CONTROL_HORIZON}, got {}", self.control_horizon),
+            ));
+        }
+        if !(self.velocity_tau.is_finite() && self.velocity_tau >= 0.0) {
+            return Err(invalid("velocity_tau", "must be finite and ≥ 0"));
         }
         if self.substeps == 0 {
             return Err(invalid("substeps", "must be ≥ 1"));
@@ -514,23 +582,29 @@ pub enum JointSplit {
     /// Eq 6 as `softctl_mpc::coupling_torque` implements it: joint `i`'s own blocks of
     /// `A(x)` (rows of `M⁻¹`), and every other joint's states, times `A_ij`, held in
     /// `d_i`.
-    #[default]
     Blocks,
     /// The split at the torque level, which the name "Coupling-Torque" describes:
     /// `M_ii q̈_i + (C_ii + K_d) q̇_i + K_p q_i = K_γ⁺ p⁺_i − K_γ⁻ p⁻_i − τ_c,i` with the
     /// coupling torque `τ_c,i = g_i + Σ_{j≠i} (M_ij q̈_j + C_ij q̇_j)` held, `q̈_j` from
     /// the model at the current state (see [`torque_split`]).
     Torque,
+    /// The torque-level split with the other joints' accelerations taken as zero:
+    /// `τ_c,i = g_i + Σ_{j≠i} C_ij q̇_j` (see [`torque_split`]). The default: see the
+    /// module docs for why.
+    #[default]
+    QuasiStatic,
 }
 
 /// The arm model rewritten so that `softctl_mpc::coupling_torque::joint_model` yields
-/// the [`JointSplit::Torque`] joint models: the q̈ rows of `A` keep only each joint's
-/// own `[−(C_ii + K_d), −K_p, K_γ⁺, −K_γ⁻]/M_ii`, and `d`'s q̈ rows hold `−τ_c,i/M_ii`.
-/// Evaluated at `x` it gives the same derivative as `form` (tested).
+/// the [`JointSplit::Torque`] (`inertial`) or [`JointSplit::QuasiStatic`] joint models:
+/// the q̈ rows of `A` keep only each joint's own `[−(C_ii + K_d), −K_p, K_γ⁺, −K_γ⁻]/M_ii`,
+/// and `d`'s q̈ rows hold `−τ_c,i/M_ii`. With `inertial`, evaluated at `x` it gives the
+/// same derivative as `form`; without, q̈_i becomes `(M q̈)_i / M_ii` (both tested).
 pub fn torque_split(
     model: &KingLouie,
     form: &ContinuousAffine<STATES, INPUTS>,
     x: &SVector<f64, STATES>,
+    inertial: bool,
 ) -> ContinuousAffine<STATES, INPUTS> {
     let qd = x.fixed_rows::<JOINTS>(0).into_owned();
     let q = x.fixed_rows::<JOINTS>(JOINTS).into_owned();
@@ -552,7 +626,10 @@ pub fn torque_split(
         out.a[(i, 3 * JOINTS + i)] = -j.gamma_minus() / mii;
         let mut tau_c = g[i];
         for k in (0..JOINTS).filter(|&k| k != i) {
-            tau_c += m[(i, k)] * qdd[k] + c[(i, k)] * qd[k];
+            tau_c += c[(i, k)] * qd[k];
+            if inertial {
+                tau_c += m[(i, k)] * qdd[k];
+            }
         }
         out.d[i] = -tau_c / mii;
     }
@@ -606,14 +683,11 @@ impl Stack {
             u_min: SVector::zeros(),
             u_max: SVector::repeat(p.joints[1].p_max),
             du_max: SVector::repeat(setup.du_max),
-            // Soft joint limits at the public ±120° range, exact penalty.
-            y_min: Vector1::new(-p.limit),
-            y_max: Vector1::new(p.limit),
-            soft_linear: 1e4,
-            soft_quadratic: 1e2,
+            // No joint-limit rows (module docs: the plant's end stops and the ±30° goals).
+            ..Limits::default()
         };
         let settings = MpcSettings {
-            control_horizon: Some(CONTROL_HORIZON),
+            control_horizon: Some(setup.control_horizon),
             ..MpcSettings::default()
         };
         let form = model.paper_form(x0);
@@ -652,9 +726,7 @@ impl Stack {
             model,
             mpc: Box::new(mpc),
             mrac,
-            // τ = 0.05 s (assumed: one sample; the tracker noise differentiated at 20 Hz
-            // is ≈3°/s, filtered to about half).
-            velocity: [VelocityFilter::new(h, 0.05); JOINTS],
+            velocity: [VelocityFilter::new(h, setup.velocity_tau); JOINTS],
             u_prev: u0,
             dt: h,
             gain: setup.disturbance_gain,
@@ -675,7 +747,8 @@ impl Stack {
         let paper = self.model.paper_form(&x);
         let form = match self.split {
             JointSplit::Blocks => paper,
-            JointSplit::Torque => torque_split(&self.model, &paper, &x),
+            JointSplit::Torque => torque_split(&self.model, &paper, &x, true),
+            JointSplit::QuasiStatic => torque_split(&self.model, &paper, &x, false),
         };
         // Offset-free estimate from the last prediction error of each link's angle.
         let mut joints = [(SMatrix::<f64, 4, 4>::zeros(), SMatrix::<f64, 4, 4>::zeros()); NL];
@@ -1006,6 +1079,103 @@ mod tests {
         assert!(r.x.iter().all(|x| x[JOINTS].abs() < deg_to_rad(1.0)));
     }
 
+    /// Angle range of each link over the last 2 s of every step, rad: a settled arm
+    /// stays within noise of a constant, a limit cycle does not.
+    fn settled_spread(r: &KingLouieRun, hold: f64) -> [f64; NL] {
+        let per = (hold / 0.01).round() as usize;
+        let tail = (2.0 / 0.01) as usize;
+        core::array::from_fn(|l| {
+            let q = r.link_angle(l);
+            q.chunks(per)
+                .map(|c| {
+                    let t = &c[c.len() - tail..];
+                    let hi = t.iter().fold(f64::NEG_INFINITY, |m, v| m.max(*v));
+                    let lo = t.iter().fold(f64::INFINITY, |m, v| m.min(*v));
+                    hi - lo
+                })
+                .fold(0.0, f64::max)
+        })
+    }
+
+    #[test]
+    fn nominal_ct_mpc_with_the_paper_payload_settles_on_the_goals() {
+        let r = run_king_louie(&KingLouieSetup {
+            goals: short_steps(),
+            payload_kg: PAPER_PAYLOAD_KG,
+            ..KingLouieSetup::default()
+        })
+        .unwrap();
+        assert_eq!(r.solver_failures, 0);
+        let spread = settled_spread(&r, 8.0);
+        for (l, m) in r.metrics.iter().enumerate() {
+            // Measured 0.5°, 0.2°, 0.1° q_goal error and ≤ 1.1 s rise: the 3 lb the
+            // controller does not know costs a few tenths of a degree. The old 20 Hz
+            // block split ran into a ≈2 s limit cycle with errors of 50–60°.
+            assert!(m.goal_error < deg_to_rad(1.5), "link {}: {m:?}", l + 2);
+            assert!(m.rise_time < 3.0, "link {}: {m:?}", l + 2);
+            assert!(spread[l] < deg_to_rad(1.0), "link {}: {spread:?}", l + 2);
+        }
+        let peak = r.link_angle(0).iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(peak < deg_to_rad(45.0), "link 2 peak {peak}");
+    }
+
+    #[test]
+    fn paper_nominal_with_the_paper_payload_is_stable_but_sags() {
+        let r = run_king_louie(&KingLouieSetup {
+            goals: short_steps(),
+            payload_kg: PAPER_PAYLOAD_KG,
+            ..KingLouieSetup::paper_nominal()
+        })
+        .unwrap();
+        let spread = settled_spread(&r, 8.0);
+        for l in 0..NL {
+            assert!(spread[l] < deg_to_rad(1.0), "link {}: {spread:?}", l + 2);
+        }
+        // Eq 6 alone has no integral action: the shoulder sags by roughly the unmodelled
+        // gravity torque over the joint's stiffness (≈9 N·m / 12.3 N·m/rad); measured
+        // 35°.
+        let m = &r.metrics[0];
+        assert!(
+            (deg_to_rad(20.0)..deg_to_rad(50.0)).contains(&m.goal_error),
+            "{m:?}"
+        );
+    }
+
+    #[test]
+    fn the_quasi_static_split_keeps_the_joint_torque_balance() {
+        let arm = KingLouie::default();
+        let mut x = SVector::<f64, STATES>::zeros();
+        for i in 0..JOINTS {
+            x[i] = 0.3 - 0.2 * i as f64;
+            x[JOINTS + i] = -0.4 + 0.25 * i as f64;
+            x[2 * JOINTS + i] = (6.0 + i as f64) * PA_PER_PSI;
+            x[3 * JOINTS + i] = (9.0 - i as f64) * PA_PER_PSI;
+        }
+        let u = SVector::<f64, INPUTS>::from_fn(|k, _| (4.0 + k as f64) * PA_PER_PSI);
+        let form = arm.paper_form(&x);
+        let qdd = form.eval(&x, &u).fixed_rows::<JOINTS>(0).into_owned();
+        let q = x.fixed_rows::<JOINTS>(JOINTS).into_owned();
+        let m = arm.chain().mass_matrix(&q);
+        let mq = m * qdd;
+        let full = torque_split(&arm, &form, &x, true).eval(&x, &u);
+        let quasi = torque_split(&arm, &form, &x, false).eval(&x, &u);
+        for i in 0..JOINTS {
+            assert!(
+                (full[i] - qdd[i]).abs() <= 1e-9 * (1.0 + qdd[i].abs()),
+                "{i}"
+            );
+            let want = mq[i] / m[(i, i)];
+            assert!((quasi[i] - want).abs() <= 1e-9 * (1.0 + want.abs()), "{i}");
+            // Joint 0 (about the vertical) has no inertial coupling to drop.
+            if i > 0 {
+                assert!(
+                    (quasi[i] - qdd[i]).abs() > 1e-3,
+                    "{i}: the coupling is dropped"
+                );
+            }
+        }
+    }
+
     #[test]
     fn a_payload_event_changes_the_plant_at_its_tick() {
         let setup = KingLouieSetup {
@@ -1026,7 +1196,7 @@ mod tests {
             ..KingLouieSetup::default()
         };
         let r = run_king_louie(&setup).unwrap();
-        let (attach, detach) = (40, 80); // 2 s and 4 s at 20 Hz
+        let (attach, detach) = (200, 400); // 2 s and 4 s at 100 Hz
         assert_eq!(r.payload_kg[attach - 1], 0.0);
         assert_eq!(r.payload_kg[attach], PAPER_PAYLOAD_KG);
         assert_eq!(r.payload_kg[detach - 1], PAPER_PAYLOAD_KG);
@@ -1036,9 +1206,9 @@ mod tests {
         let q = r.link_angle(0);
         assert!(q[attach - 1].abs() < deg_to_rad(1.0));
         assert!(
-            q[attach + 4] < q[attach - 1] - deg_to_rad(2.0),
+            q[attach + 20] < q[attach - 1] - deg_to_rad(2.0),
             "{:?}",
-            &q[attach..attach + 5]
+            &q[attach..attach + 21]
         );
         let mut arm = KingLouie::default();
         let qs = SVector::<f64, JOINTS>::from_fn(|i, _| r.x[attach][JOINTS + i]);
@@ -1061,9 +1231,9 @@ mod tests {
             r.omega.iter().flatten().any(|w| w.abs() > 1e-6),
             "Ω never moved"
         );
-        // Bounded (measured peak 162 rad/s²): Eq 14's pressure entries of the light
+        // Bounded (measured peak 64 rad/s²): Eq 14's pressure entries of the light
         // distal links reach ≈1000 rad/s², so Ω is bounded well below them. With
-        // Γ = 1e-3 the peak is ≈4e4 rad/s²: the adaptation destabilises.
+        // Γ = 1e-4 the peak is ≈3e3 rad/s²: the adaptation destabilises link 3.
         let peak = r.omega.iter().flatten().fold(0.0f64, |m, w| m.max(w.abs()));
         assert!(peak < 500.0, "peak Ω {peak}");
         assert!(r.theta.iter().all(|t| t.is_finite()) && r.theta.amax() > 0.0);
