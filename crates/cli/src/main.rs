@@ -58,6 +58,16 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+    /// Paper B's Table 4 on the simulated CARR: PID, ILC, MPC single and dual over the
+    /// five experiments of Table 3, next to the paper's values.
+    Table4 {
+        /// Where the MPCs' Eq 8 models come from.
+        #[arg(long, value_enum, default_value_t = Models::Identified)]
+        models: Models,
+        /// Also run the paper's PID gains read literally and ILC with a retuned gain.
+        #[arg(long)]
+        extra: bool,
+    },
     /// One King Louie run: links 2–4 under Coupling-Torque MPC tracking steps.
     KingLouie {
         /// The controller.
@@ -104,6 +114,15 @@ impl From<Controller> for GrubControl {
             Controller::MracInput => GrubControl::MracMpc(OmegaPath::Input),
         }
     }
+}
+
+/// Sources of paper B's muscle models.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum Models {
+    /// Identified by PSO on the simulated CARR (paper B's method).
+    Identified,
+    /// Table 2's values, identified on the hardware.
+    Table2,
 }
 
 /// Controllers of King Louie.
@@ -234,6 +253,22 @@ fn real_main() -> Result<()> {
                     p_rise
                 );
             }
+        }
+        Command::Table4 { models, extra } => {
+            use softctl_cli::carr::{table4, CarrControl, ModelSource, Table4Options};
+            let mut options = Table4Options {
+                models: match models {
+                    Models::Identified => ModelSource::Identified,
+                    Models::Table2 => ModelSource::Table2,
+                },
+                ..Table4Options::default()
+            };
+            if extra {
+                options
+                    .controllers
+                    .extend([CarrControl::PidPaperGains, CarrControl::IlcRetuned]);
+            }
+            println!("{}", table4(&options)?.markdown());
         }
         Command::KingLouie {
             controller,
