@@ -65,11 +65,15 @@
 //! at 20 Hz, `N = 30` was not measured).
 //! Paper-nominal with 3 lb is stable but sags by the unmodelled gravity torque over
 //! the joint stiffness (≈9 N·m / 12.3 N·m/rad ≈ 40°): Eq 6 alone has no integral
-//! action; the paper's hardware, 8.66°, had a model nearer its truth.
+//! action; the paper's hardware, 8.66°, had a model nearer its truth. MRAC/MPC (Eq 7,
+//! Γ = 3e-5) started from θ after 300 s of no-load steps (θ_{m=0}) cuts that sag on
+//! links 2 and 4 (28.6°, 3.4° against 35.4°, 6.3°) but not on link 3 (19.6° against
+//! 17.6°), and costs 0.3–0.5° on links 3–4 with no payload: the offset-free estimate,
+//! not Eq 14's MRAC, is what makes this stack robust to the payload.
 //!
 //! - 100 Hz (assumed: the public node runs at 300 Hz; 100 Hz is the slowest of the
 //!   rates tried at which the estimate absorbs the 3 lb, and keeps a 300 s run at
-//!   ≈5 s in release).
+//!   ≈3 s in release).
 //! - `N = 150` (1.5 s): two time constants of the slow pressure loops of joints 1–2
 //!   (α = 1.31 1/s); a horizon much shorter than that cannot see a pressure command's
 //!   effect on the angle (at 100 Hz with `N = 30` the loop rang: 27° q_goal error).
