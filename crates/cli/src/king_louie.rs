@@ -10,7 +10,7 @@
 //!                                                          (controller's arm: no payload)
 //!   per controlled joint i (0-based 1, 2, 3 = links 2, 3, 4), the split (Eq 6):
 //!     M_ii q̈_i + (C_ii + K_d) q̇_i + K_p q_i = K_γ⁺ p⁺_i − K_γ⁻ p⁻_i − τ_c,i,
-//!     τ_c,i = g_i + Σ_{j≠i} C_ij q̇_j, held over the horizon  ([`JointSplit::QuasiStatic`])
+//!     τ_c,i = g_i + Σ_{j≠i} C_ij q̇_j, held over the horizon  ([`CouplingSplit::QuasiStatic`])
 //!     [+ b̂_i: offset-free disturbance estimate, see below]
 //!     [− Ω_i from MRAC (Eq 8–11, regressor Eq 14) in the q̈ row]   (Eq 7, MRAC/MPC)
 //!     exact ZOH ─► MPC over N = 150 steps of 10 ms, N_u = 10 moves (box and rate limits)
@@ -35,14 +35,14 @@
 //! (the ≈2 s oscillation the old controller fell into), plus *overdamped* real modes
 //! (−10, −11, −120, −1290 1/s; with 3 lb −10, −12, −59, −714): the distal links have
 //! no resonance above the control band to resolve. The 44 and 98 rad/s "modes" of the
-//! first version were those of [`JointSplit::Blocks`]' per-joint models, whose own
+//! first version were those of [`CouplingSplit::Blocks`]' per-joint models, whose own
 //! blocks are rows of `M⁻¹` (link 2: −M⁻¹₂₂ K_p ⇒ 16 rad/s where the arm has 5.5).
 //! That split also puts `Σ_{j≠i} (M⁻¹)_ij (K_γ⁺ p⁺_j − K_γ⁻ p⁻_j − G_j …)` into the held
 //! drift: terms of hundreds of rad/s² that cancel only when the model's gravity is
 //! right, so with an unknown 3 lb (≈9 N·m at the shoulder) the held drift is wrong by
-//! `M⁻¹`'s off-diagonals (≈50–300 kg⁻¹m⁻²) times newton-metres. [`JointSplit::Torque`]
+//! `M⁻¹`'s off-diagonals (≈50–300 kg⁻¹m⁻²) times newton-metres. [`CouplingSplit::Torque`]
 //! removes the first problem (`M_ii` gives 6.2 rad/s for link 2) but keeps the second
-//! through `M_ij q̈_j` with `q̈_j` from the wrong model. [`JointSplit::QuasiStatic`]
+//! through `M_ij q̈_j` with `q̈_j` from the wrong model. [`CouplingSplit::QuasiStatic`]
 //! takes the other joints' accelerations as zero over the horizon (as the held drift
 //! already takes their velocities as constant), so a payload error enters only as the
 //! gravity torque it is. Measured (steps of [`STEP_GOALS_DEG`], seed 1, q_goal error of
@@ -99,10 +99,10 @@ use softctl_adapt::regressor::{king_louie as kl_regressor, KING_LOUIE_LINKS, KIN
 use softctl_mpc::coupling_torque::{joint_inputs, joint_model, joint_states};
 use softctl_mpc::{CouplingTorqueMpc, Limits, MpcSettings, Preview, Scaling, Weights};
 use softctl_plant::discretize::expm_and_integral;
-use softctl_plant::king_louie::{KingLouie, INPUTS, JOINTS, STATES};
+use softctl_plant::king_louie::{CouplingSplit, KingLouie, INPUTS, JOINTS, STATES};
 use softctl_plant::noise::SensorNoise;
 use softctl_plant::units::{deg_to_rad, KG_PER_LB, PA_PER_PSI};
-use softctl_plant::{simulate_hold, ContinuousAffine, Measured, Plant};
+use softctl_plant::{simulate_hold, Measured, Plant};
 use std::path::{Path, PathBuf};
 
 /// The controlled joints, 0-based: the paper's links 2, 3 and 4.
@@ -312,7 +312,7 @@ pub struct KingLouieSetup {
     /// Largest change of a pressure command per tick, Pa.
     pub du_max: f64,
     /// How the arm is split into joint models.
-    pub split: JointSplit,
+    pub split: CouplingSplit,
     /// Gain `L` of the offset-free disturbance estimate (0 = off; see the module docs).
     pub disturbance_gain: f64,
     /// MRAC tuning (MRAC/MPC only).
@@ -347,7 +347,7 @@ impl Default for KingLouieSetup {
             substeps: 10,
             weights: KingLouieWeights::default(),
             du_max: 0.6 * PA_PER_PSI,
-            split: JointSplit::QuasiStatic,
+            split: CouplingSplit::QuasiStatic,
             disturbance_gain: 0.3,
             mrac: KingLouieMracTuning::default(),
             theta0: None,
@@ -580,66 +580,6 @@ pub fn holding_input(arm: &KingLouie, q: &SVector<f64, JOINTS>) -> SVector<f64, 
     u
 }
 
-/// How the arm model is split into per-joint prediction models.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum JointSplit {
-    /// Eq 6 as `softctl_mpc::coupling_torque` implements it: joint `i`'s own blocks of
-    /// `A(x)` (rows of `M⁻¹`), and every other joint's states, times `A_ij`, held in
-    /// `d_i`.
-    Blocks,
-    /// The split at the torque level, which the name "Coupling-Torque" describes:
-    /// `M_ii q̈_i + (C_ii + K_d) q̇_i + K_p q_i = K_γ⁺ p⁺_i − K_γ⁻ p⁻_i − τ_c,i` with the
-    /// coupling torque `τ_c,i = g_i + Σ_{j≠i} (M_ij q̈_j + C_ij q̇_j)` held, `q̈_j` from
-    /// the model at the current state (see [`torque_split`]).
-    Torque,
-    /// The torque-level split with the other joints' accelerations taken as zero:
-    /// `τ_c,i = g_i + Σ_{j≠i} C_ij q̇_j` (see [`torque_split`]). The default: see the
-    /// module docs for why.
-    #[default]
-    QuasiStatic,
-}
-
-/// The arm model rewritten so that `softctl_mpc::coupling_torque::joint_model` yields
-/// the [`JointSplit::Torque`] (`inertial`) or [`JointSplit::QuasiStatic`] joint models:
-/// the q̈ rows of `A` keep only each joint's own `[−(C_ii + K_d), −K_p, K_γ⁺, −K_γ⁻]/M_ii`,
-/// and `d`'s q̈ rows hold `−τ_c,i/M_ii`. With `inertial`, evaluated at `x` it gives the
-/// same derivative as `form`; without, q̈_i becomes `(M q̈)_i / M_ii` (both tested).
-pub fn torque_split(
-    model: &KingLouie,
-    form: &ContinuousAffine<STATES, INPUTS>,
-    x: &SVector<f64, STATES>,
-    inertial: bool,
-) -> ContinuousAffine<STATES, INPUTS> {
-    let qd = x.fixed_rows::<JOINTS>(0).into_owned();
-    let q = x.fixed_rows::<JOINTS>(JOINTS).into_owned();
-    let chain = model.chain();
-    let m = chain.mass_matrix(&q);
-    let c = chain.coriolis_matrix(&q, &qd);
-    let g = chain.gravity(&q);
-    let qdd = (form.a * x + form.d).fixed_rows::<JOINTS>(0).into_owned();
-    let mut out = *form;
-    for i in 0..JOINTS {
-        let j = &model.params().joints[i];
-        let mii = m[(i, i)];
-        for col in 0..STATES {
-            out.a[(i, col)] = 0.0;
-        }
-        out.a[(i, i)] = -(c[(i, i)] + j.damping) / mii;
-        out.a[(i, JOINTS + i)] = -j.stiffness / mii;
-        out.a[(i, 2 * JOINTS + i)] = j.gamma_plus() / mii;
-        out.a[(i, 3 * JOINTS + i)] = -j.gamma_minus() / mii;
-        let mut tau_c = g[i];
-        for k in (0..JOINTS).filter(|&k| k != i) {
-            tau_c += c[(i, k)] * qd[k];
-            if inertial {
-                tau_c += m[(i, k)] * qdd[k];
-            }
-        }
-        out.d[i] = -tau_c / mii;
-    }
-    out
-}
-
 /// The controller stack.
 struct Stack {
     model: KingLouie,
@@ -649,7 +589,7 @@ struct Stack {
     u_prev: SVector<f64, INPUTS>,
     dt: f64,
     gain: f64,
-    split: JointSplit,
+    split: CouplingSplit,
     alpha: f64,
     follow_goal: bool,
     bias: [f64; NL],
@@ -748,12 +688,7 @@ impl Stack {
             x[i] = self.velocity[i].update(y[i]);
         }
         x.fixed_rows_mut::<12>(JOINTS).copy_from(y);
-        let paper = self.model.paper_form(&x);
-        let form = match self.split {
-            JointSplit::Blocks => paper,
-            JointSplit::Torque => torque_split(&self.model, &paper, &x, true),
-            JointSplit::QuasiStatic => torque_split(&self.model, &paper, &x, false),
-        };
+        let form = self.model.coupling_form(&x, self.split);
         // Offset-free estimate from the last prediction error of each link's angle.
         let mut joints = [(SMatrix::<f64, 4, 4>::zeros(), SMatrix::<f64, 4, 4>::zeros()); NL];
         for (l, &j) in LINKS.iter().enumerate() {
@@ -769,7 +704,7 @@ impl Stack {
         let (mut omega, mut q_ref, mut rate) = ([0.0; NL], *q_goal, [0.0; NL]);
         let mut accel = self.bias;
         if let Some(mrac) = &mut self.mrac {
-            let phi = kl_regressor(&paper, &x);
+            let phi = kl_regressor(&self.model.paper_form(&x), &x);
             let q = SVector::<f64, NL>::from_fn(|l, _| x[JOINTS + LINKS[l]]);
             let out = mrac.step(&SVector::from(*q_goal), &q, &phi);
             for l in 0..NL {
@@ -1143,41 +1078,6 @@ mod tests {
             (deg_to_rad(20.0)..deg_to_rad(50.0)).contains(&m.goal_error),
             "{m:?}"
         );
-    }
-
-    #[test]
-    fn the_quasi_static_split_keeps_the_joint_torque_balance() {
-        let arm = KingLouie::default();
-        let mut x = SVector::<f64, STATES>::zeros();
-        for i in 0..JOINTS {
-            x[i] = 0.3 - 0.2 * i as f64;
-            x[JOINTS + i] = -0.4 + 0.25 * i as f64;
-            x[2 * JOINTS + i] = (6.0 + i as f64) * PA_PER_PSI;
-            x[3 * JOINTS + i] = (9.0 - i as f64) * PA_PER_PSI;
-        }
-        let u = SVector::<f64, INPUTS>::from_fn(|k, _| (4.0 + k as f64) * PA_PER_PSI);
-        let form = arm.paper_form(&x);
-        let qdd = form.eval(&x, &u).fixed_rows::<JOINTS>(0).into_owned();
-        let q = x.fixed_rows::<JOINTS>(JOINTS).into_owned();
-        let m = arm.chain().mass_matrix(&q);
-        let mq = m * qdd;
-        let full = torque_split(&arm, &form, &x, true).eval(&x, &u);
-        let quasi = torque_split(&arm, &form, &x, false).eval(&x, &u);
-        for i in 0..JOINTS {
-            assert!(
-                (full[i] - qdd[i]).abs() <= 1e-9 * (1.0 + qdd[i].abs()),
-                "{i}"
-            );
-            let want = mq[i] / m[(i, i)];
-            assert!((quasi[i] - want).abs() <= 1e-9 * (1.0 + want.abs()), "{i}");
-            // Joint 0 (about the vertical) has no inertial coupling to drop.
-            if i > 0 {
-                assert!(
-                    (quasi[i] - qdd[i]).abs() > 1e-3,
-                    "{i}: the coupling is dropped"
-                );
-            }
-        }
     }
 
     #[test]

@@ -141,6 +141,28 @@ impl Default for KingLouie {
     }
 }
 
+/// How Coupling-Torque MPC (paper A Eq 6) splits the arm into per-joint models over
+/// each joint's own states `[q̇_i, q_i, p⁺_i, p⁻_i]`; see [`KingLouie::coupling_form`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum CouplingSplit {
+    /// Eq 6 read on Eq 4's `A(x)`: joint `i`'s own blocks (rows of `M⁻¹`), every other
+    /// joint's states times `A_ij` held in `d_i`. Exact at `x`, but it holds terms of
+    /// `M⁻¹`'s large off-diagonals times newton-metres, which cancel only when the
+    /// model's gravity is right.
+    Blocks,
+    /// The split at the torque level, as the name "Coupling-Torque" describes:
+    /// `M_ii q̈_i + (C_ii + K_d) q̇_i + K_p q_i = K_γ⁺ p⁺_i − K_γ⁻ p⁻_i − τ_c,i` with
+    /// `τ_c,i = g_i + Σ_{j≠i} (M_ij q̈_j + C_ij q̇_j)` held, `q̈_j` from the model at `x`.
+    /// Exact at `x`.
+    Torque,
+    /// The torque-level split with the other joints' accelerations taken as zero:
+    /// `τ_c,i = g_i + Σ_{j≠i} C_ij q̇_j`. Not exact at `x` (q̈_i becomes
+    /// `(M q̈)_i / M_ii`), but a payload the model lacks enters only as the gravity torque
+    /// it is; the most robust of the three in closed loop with an unknown payload.
+    #[default]
+    QuasiStatic,
+}
+
 /// Splits a state into `(q̇, q, p⁺, p⁻)`.
 pub fn split_state(x: &SVector<f64, STATES>) -> [SVector<f64, JOINTS>; 4] {
     let block = |k: usize| SVector::<f64, JOINTS>::from_fn(|i, _| x[k * JOINTS + i]);
@@ -226,6 +248,20 @@ impl KingLouie {
     /// `M⁻¹G`). `C` is the Christoffel-symbol matrix, so `A(x) x + B u + d` equals the
     /// truth model's derivative inside the joint range and the pressure limits.
     pub fn paper_form(&self, x: &SVector<f64, STATES>) -> ContinuousAffine<STATES, INPUTS> {
+        self.coupling_form(x, CouplingSplit::Blocks)
+    }
+
+    /// The affine model at `x` written for the per-joint split `split` of
+    /// Coupling-Torque MPC (paper A Eq 6): [`CouplingSplit::Blocks`] is
+    /// [`Self::paper_form`]; the torque-level splits keep in joint `i`'s q̈ row only its
+    /// own `[−(C_ii + K_d), −K_p, K_γ⁺, −K_γ⁻] / M_ii` and put the coupling torque
+    /// `τ_c,i` into the drift, `d_i = −τ_c,i / M_ii`, so that each joint's own 4×4 block
+    /// and `d_i` are the per-joint model. `M`, `C` and `g` are computed once.
+    pub fn coupling_form(
+        &self,
+        x: &SVector<f64, STATES>,
+        split: CouplingSplit,
+    ) -> ContinuousAffine<STATES, INPUTS> {
         let [qd, q, _, _] = split_state(x);
         let chain = &self.loaded;
         let m = chain.mass_matrix(&q);
@@ -269,7 +305,33 @@ impl KingLouie {
         }
         let mut d = SVector::<f64, STATES>::zeros();
         d.fixed_rows_mut::<JOINTS>(0).copy_from(&(-minv * g));
-        ContinuousAffine { a, b, d }
+        let mut form = ContinuousAffine { a, b, d };
+        if split == CouplingSplit::Blocks {
+            return form;
+        }
+        // q̈ of the full model at x, for the inertial coupling M_ij q̈_j (the input's
+        // effect enters through the pressures, which are states).
+        let qdd = (form.a * x + form.d).fixed_rows::<JOINTS>(0).into_owned();
+        for i in 0..n {
+            let j = &self.params.joints[i];
+            let mii = m[(i, i)];
+            for col in 0..STATES {
+                form.a[(i, col)] = 0.0;
+            }
+            form.a[(i, i)] = -(c[(i, i)] + j.damping) / mii;
+            form.a[(i, n + i)] = -j.stiffness / mii;
+            form.a[(i, 2 * n + i)] = j.gamma_plus() / mii;
+            form.a[(i, 3 * n + i)] = -j.gamma_minus() / mii;
+            let mut tau_c = g[i];
+            for k in (0..n).filter(|&k| k != i) {
+                tau_c += c[(i, k)] * qd[k];
+                if split == CouplingSplit::Torque {
+                    tau_c += m[(i, k)] * qdd[k];
+                }
+            }
+            form.d[i] = -tau_c / mii;
+        }
+        form
     }
 }
 
@@ -589,5 +651,58 @@ mod tests {
         }
         let ee = p + r * arm.params().end_effector;
         assert!((ee - arm.end_effector_position(&q)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn torque_level_splits_keep_the_joint_torque_balance() {
+        let arm = KingLouie::default();
+        let mut x = SVector::<f64, STATES>::zeros();
+        for i in 0..JOINTS {
+            x[i] = 0.3 - 0.2 * i as f64;
+            x[JOINTS + i] = -0.4 + 0.25 * i as f64;
+            x[2 * JOINTS + i] = (6.0 + i as f64) * PA_PER_PSI;
+            x[3 * JOINTS + i] = (9.0 - i as f64) * PA_PER_PSI;
+        }
+        let u = SVector::<f64, INPUTS>::from_fn(|k, _| (4.0 + k as f64) * PA_PER_PSI);
+        let qdd = arm
+            .derivative(0.0, &x, &u)
+            .fixed_rows::<JOINTS>(0)
+            .into_owned();
+        let q = x.fixed_rows::<JOINTS>(JOINTS).into_owned();
+        let m = arm.chain().mass_matrix(&q);
+        let mq = m * qdd;
+        let full = arm.coupling_form(&x, CouplingSplit::Torque).eval(&x, &u);
+        let quasi = arm
+            .coupling_form(&x, CouplingSplit::QuasiStatic)
+            .eval(&x, &u);
+        for i in 0..JOINTS {
+            // Torque: exact at x. QuasiStatic: q̈_i = (M q̈)_i / M_ii.
+            assert!(
+                (full[i] - qdd[i]).abs() <= 1e-6 * (1.0 + qdd[i].abs()),
+                "{i}"
+            );
+            let want = mq[i] / m[(i, i)];
+            assert!((quasi[i] - want).abs() <= 1e-6 * (1.0 + want.abs()), "{i}");
+            // Joint 1 (about the vertical) has no inertial coupling to drop.
+            if i > 0 {
+                assert!(
+                    (quasi[i] - qdd[i]).abs() > 1e-3,
+                    "{i}: the coupling is dropped"
+                );
+            }
+            // Each joint's row only reads its own states.
+            for col in 0..STATES {
+                if col % JOINTS != i {
+                    assert_eq!(
+                        arm.coupling_form(&x, CouplingSplit::QuasiStatic).a[(i, col)],
+                        0.0
+                    );
+                }
+            }
+        }
+        assert_eq!(
+            arm.coupling_form(&x, CouplingSplit::Blocks),
+            arm.paper_form(&x)
+        );
     }
 }
