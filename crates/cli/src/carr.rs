@@ -62,6 +62,8 @@ use crate::log::{LogError, McapLog};
 use crate::metrics::{overshoot_percent, peak_error, rms_error};
 use crate::reference::Sine;
 use crate::runner::{run, LoopTiming};
+use crate::setup::invalid;
+pub use crate::setup::SetupError;
 use nalgebra::{Matrix3, SMatrix, Vector1, Vector2, Vector3, Vector4};
 use softctl_adapt::identify::{
     identify_dual, identify_single, Excitation, IdentifySettings, MuscleRecord, Recording,
@@ -83,38 +85,6 @@ pub const OPERATING_VOLTAGE: f64 = 5.0;
 
 /// The MPC's horizon T (paper B: 10 steps).
 pub const HORIZON: usize = 10;
-
-/// Why a setup cannot run.
-#[derive(Debug, thiserror::Error)]
-pub enum SetupError {
-    /// A field is out of range.
-    #[error("{field}: {message}")]
-    Invalid {
-        /// The field.
-        field: &'static str,
-        /// What is wrong.
-        message: String,
-    },
-    /// The operating point has no equilibrium (the truth plant's Newton solve failed).
-    #[error("operating point: the plant has no equilibrium at {0} V")]
-    Equilibrium(f64),
-    /// The identification refused its data or settings.
-    #[error("identification: {0}")]
-    Identify(softctl_adapt::AdaptError),
-    /// The MPC refused its problem.
-    #[error("MPC setup: {0}")]
-    Mpc(softctl_mpc::MpcError),
-    /// The PID or ILC refused its settings.
-    #[error("baseline setup: {0}")]
-    Baseline(softctl_adapt::AdaptError),
-}
-
-fn invalid(field: &'static str, message: impl Into<String>) -> SetupError {
-    SetupError::Invalid {
-        field,
-        message: message.into(),
-    }
-}
 
 fn finite_positive(field: &'static str, v: f64) -> Result<(), SetupError> {
     if v.is_finite() && v > 0.0 {

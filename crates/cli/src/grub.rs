@@ -21,6 +21,8 @@ use crate::log::{LogError, McapLog};
 use crate::metrics::{step_metrics, StepMetrics};
 use crate::reference::StepSequence;
 use crate::runner::{run, LoopTiming};
+use crate::setup::invalid;
+pub use crate::setup::SetupError;
 use nalgebra::{SMatrix, Vector1, Vector2, Vector3, Vector4};
 use softctl_adapt::mrac::{Mrac, MracSettings, OmegaPath};
 use softctl_adapt::pid::{AntiWindup, IsaGains, Pid, PidSettings};
@@ -122,35 +124,6 @@ impl Default for GrubSetup {
             // the MPC moves fastest.
             mrac_alpha: 5.0,
         }
-    }
-}
-
-/// Why a setup cannot run.
-#[derive(Debug, thiserror::Error)]
-pub enum SetupError {
-    /// A field is out of range.
-    #[error("{field}: {message}")]
-    Invalid {
-        /// The field.
-        field: &'static str,
-        /// What is wrong.
-        message: String,
-    },
-    /// The MPC refused its problem.
-    #[error("MPC setup: {0}")]
-    Mpc(softctl_mpc::MpcError),
-    /// The MRAC refused its settings.
-    #[error("MRAC setup: {0}")]
-    Mrac(softctl_adapt::AdaptError),
-    /// The PID refused its settings.
-    #[error("PID setup: {0}")]
-    Pid(softctl_adapt::AdaptError),
-}
-
-fn invalid(field: &'static str, message: impl Into<String>) -> SetupError {
-    SetupError::Invalid {
-        field,
-        message: message.into(),
     }
 }
 
@@ -420,7 +393,7 @@ fn pid_stack(setup: &GrubSetup) -> Result<Pid, SetupError> {
         },
         ..PidSettings::default()
     })
-    .map_err(SetupError::Pid)
+    .map_err(SetupError::Baseline)
 }
 
 /// Runs one Grub setup in closed loop.

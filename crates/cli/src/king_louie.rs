@@ -93,6 +93,8 @@ use crate::estimate::VelocityFilter;
 use crate::log::{LogError, McapLog};
 use crate::metrics::{step_metrics, StepMetrics};
 use crate::reference::{Sine, StepSequence};
+use crate::setup::invalid;
+pub use crate::setup::SetupError;
 use nalgebra::{SMatrix, SVector, Vector1};
 use softctl_adapt::mrac::{Mrac, MracSettings, OmegaPath};
 use softctl_adapt::regressor::{king_louie as kl_regressor, KING_LOUIE_LINKS, KING_LOUIE_PARAMS};
@@ -355,32 +357,6 @@ impl Default for KingLouieSetup {
             pressure_noise_psi: 0.05,
             seed: 1,
         }
-    }
-}
-
-/// Why a setup cannot run.
-#[derive(Debug, thiserror::Error)]
-pub enum SetupError {
-    /// A field is out of range.
-    #[error("{field}: {message}")]
-    Invalid {
-        /// The field.
-        field: &'static str,
-        /// What is wrong.
-        message: String,
-    },
-    /// The MPC refused its problem.
-    #[error("MPC setup: {0}")]
-    Mpc(softctl_mpc::MpcError),
-    /// The MRAC refused its settings.
-    #[error("MRAC setup: {0}")]
-    Mrac(softctl_adapt::AdaptError),
-}
-
-fn invalid(field: &'static str, message: impl Into<String>) -> SetupError {
-    SetupError::Invalid {
-        field,
-        message: message.into(),
     }
 }
 

@@ -10,3 +10,4 @@ pub mod log;
 pub mod metrics;
 pub mod reference;
 pub mod runner;
+pub mod setup;
