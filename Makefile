@@ -15,6 +15,7 @@ test: lint rust-tests nostd python-tests
 lint:
 	cargo fmt --all --check
 	cargo clippy --workspace --all-targets --all-features -- -D warnings
+	RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --all-features
 
 rust-tests:
 	cargo test --workspace --all-features

@@ -12,7 +12,7 @@
 //!   a removable end-effector payload, URDF export.
 //! - [`carr`] — paper B's ankle robot: kinematics, muscle force model, truth plant.
 //! - [`pam_linear`] — paper B's per-muscle linear model (Eq 8).
-//! - [`dynamics`], [`rk4`], [`linearize`], [`discretize`], [`noise`] — shared machinery.
+//! - [`dynamics`], [`rk4`], [`linearize`](mod@linearize), [`discretize`], [`noise`] — shared machinery.
 //!
 //! Everything here is `no_std` without `alloc` when built with
 //! `--no-default-features`: state, input and output sizes are const generics and no
