@@ -31,22 +31,22 @@ enum Command {
         #[arg(long, value_enum, default_value_t = Controller::Mpc)]
         controller: Controller,
         /// Tip payload of the simulated Grub, lb.
-        #[arg(long, default_value_t = 3.0)]
+        #[arg(long, default_value_t = 3.0, allow_negative_numbers = true)]
         payload_lb: f64,
         /// Inertia of the controller's model, kg·m² (paper A: 0.1; Fig. 3: 0.01, 1).
-        #[arg(long, default_value_t = 0.1)]
+        #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
         model_inertia: f64,
         /// Seed of the sensor noise.
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// MRAC adaptation gain Γ (all parameters).
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         gamma: Option<f64>,
         /// MRAC leakage σ (all parameters).
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         sigma: Option<f64>,
         /// MRAC reference-model rate α, 1/s.
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true)]
         alpha: Option<f64>,
         /// Where to write the MCAP log.
         #[arg(long, default_value = "runs/grub.mcap")]
@@ -74,7 +74,7 @@ enum Command {
         #[arg(long, value_enum, default_value_t = ArmController::Nominal)]
         controller: ArmController,
         /// Payload in the gripper, lb (unknown to the controller).
-        #[arg(long, default_value_t = 0.0)]
+        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
         payload_lb: f64,
         /// Seed of the sensor noise.
         #[arg(long, default_value_t = 1)]
@@ -86,7 +86,7 @@ enum Command {
     /// Print the King Louie arm as URDF (for Foxglove, RViz and other tools).
     Urdf {
         /// Payload in the gripper, lb (0–3 in paper A).
-        #[arg(long, default_value_t = 0.0)]
+        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
         payload_lb: f64,
     },
 }
@@ -167,6 +167,16 @@ fn print_grub(r: &softctl_cli::grub::GrubRun, path: &std::path::Path) {
     );
 }
 
+/// Creates the log file (and its folders) before a run, so that a path that cannot be
+/// written fails at once instead of after the simulation.
+fn prepare_log(path: &std::path::Path) -> Result<()> {
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    }
+    std::fs::File::create(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    Ok(())
+}
+
 fn main() -> std::process::ExitCode {
     match real_main() {
         Ok(()) => std::process::ExitCode::SUCCESS,
@@ -185,6 +195,7 @@ fn real_main() -> Result<()> {
     };
     match cli.command.unwrap_or(default) {
         Command::Run { seed, out } => {
+            prepare_log(&out)?;
             let r = run_grub(&GrubSetup {
                 seed,
                 control: GrubControl::Mpc,
@@ -207,6 +218,7 @@ fn real_main() -> Result<()> {
             alpha,
             out,
         } => {
+            prepare_log(&out)?;
             let base = GrubSetup::for_control(controller.into());
             let r = run_grub(&GrubSetup {
                 seed,
@@ -277,6 +289,7 @@ fn real_main() -> Result<()> {
             out,
         } => {
             use softctl_cli::king_louie::{run_king_louie, KingLouieControl, KingLouieSetup};
+            prepare_log(&out)?;
             let base = match controller {
                 ArmController::PaperNominal => KingLouieSetup::paper_nominal(),
                 ArmController::Nominal => KingLouieSetup::default(),
