@@ -47,6 +47,9 @@ use crate::error::{MpcError, SolveInfo, SolveStatus};
 use crate::qp::{DenseQp, QpSolver};
 use crate::settings::ActiveSetSettings;
 
+/// Marks a row of `A R⁻¹` not yet built since the last setup (in place of its norm).
+const UNBUILT: f64 = -1.0;
+
 /// The embedded dual active-set solver for [`DenseQp<NZ, NM>`](DenseQp).
 ///
 /// Memory: exactly [`ActiveSet::MEMORY_BYTES`] bytes, all inline (no heap). The
@@ -218,6 +221,45 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         let [lo, glo, ghi, hi] = self.support[g];
         let a = &a[g];
         dot(&a[lo..glo], &x[lo..glo]) + dot(&a[ghi..hi], &x[ghi..hi])
+    }
+
+    /// Builds row `g` of `A R⁻¹` (the `A` given to the last setup) from the rows of
+    /// `R⁻¹` over the row's support, normalised, and its norm `mn[g]`.
+    fn build_row(&mut self, a: &[[f64; NZ]; NM], g: usize) {
+        let n = self.n;
+        let [lo, glo, ghi, hi] = self.support[g];
+        let a = &a[g];
+        let row = &mut self.ms[g];
+        row[..n].fill(0.0);
+        for i in (lo..glo).chain(ghi..hi) {
+            if a[i] != 0.0 {
+                axpy(a[i] * self.rn[i], &self.rs[i][i..n], &mut row[i..n]);
+            }
+        }
+        let nrm = libm::sqrt(dot(&row[..n], &row[..n]));
+        let inv = if nrm > 0.0 { 1.0 / nrm } else { 0.0 };
+        for x in row[..n].iter_mut() {
+            *x *= inv;
+        }
+        self.mn[g] = nrm;
+    }
+
+    /// Builds row `g` of `A R⁻¹` unless it was built since the last setup.
+    #[inline]
+    fn ensure_row(&mut self, a: &[[f64; NZ]; NM], g: usize) {
+        if self.mn[g] == UNBUILT {
+            self.build_row(a, g);
+        }
+    }
+
+    /// The least-distance bounds of general row `g` (built) from the QP's bounds and
+    /// the shift `A_g R⁻¹ v` in `scratch_g`: `lo = bl / ‖row‖ + shift / ‖row‖`.
+    #[inline]
+    fn set_row_bounds(&mut self, qp: &DenseQp<NZ, NM>, g: usize) {
+        let nrm = self.mn[g];
+        let shift = self.scratch_g[g] / nrm;
+        self.lo_g[g] = qp.bl[g] / nrm + shift;
+        self.hi_g[g] = qp.bu[g] / nrm + shift;
     }
 
     #[inline]
@@ -444,7 +486,11 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     /// The simple rows give `R⁻¹ w` on the way (`(R⁻¹ w)_i = ‖row i‖ · m_i·w`), and a
     /// general row's value is `M_g w = A_g (R⁻¹ w) / ‖A_g R⁻¹‖`: `A` is sparse (rate
     /// rows have two entries) where `M` is dense, so this is cheaper than `M w`.
-    fn most_violated(&self, qp: &DenseQp<NZ, NM>) -> Option<(usize, bool)> {
+    ///
+    /// A row of `A R⁻¹` not built yet is tested in `A`'s units first,
+    /// `bl ≤ A_g (R⁻¹ w) − A_g R⁻¹ v ≤ bu`, and built (with its bounds) only when that
+    /// fails, so rows that stay satisfied are never built.
+    fn most_violated(&mut self, qp: &DenseQp<NZ, NM>) -> Option<(usize, bool)> {
         let n = self.n;
         let mut worst = -self.settings.primal_tol;
         let mut pick = None;
@@ -467,7 +513,19 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             if self.in_ws_g[g] || self.mn[g] == 0.0 {
                 continue;
             }
-            let val = self.a_dot(&qp.a, g, &u) / self.mn[g];
+            let raw = self.a_dot(&qp.a, g, &u);
+            if self.mn[g] == UNBUILT {
+                let d = raw - self.scratch_g[g];
+                if !(d > qp.bu[g] || d < qp.bl[g]) {
+                    continue;
+                }
+                self.build_row(&qp.a, g);
+                if self.mn[g] == 0.0 {
+                    continue;
+                }
+                self.set_row_bounds(qp, g);
+            }
+            let val = raw / self.mn[g];
             if self.hi_g[g] - val < worst {
                 worst = self.hi_g[g] - val;
                 pick = Some((g + NZ, true));
@@ -655,24 +713,21 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
                 *x = r * inv;
             }
         }
-        // Rows of A R⁻¹, normalised. Row `a R⁻¹` is the sum of `a_i` times row `i` of
-        // `R⁻¹`, which costs `n − i`: a row that differs from the previous one in few
-        // or late entries (the upper and lower soft bounds of one output differ only
-        // in the sign of the slack, the last variable) is built as the previous row
-        // plus the difference instead, whichever is cheaper. A non-finite entry makes
-        // the norm non-finite.
-        let mut prev = [0.0; NZ];
+        // Rows of A R⁻¹ are built lazily (see [`ActiveSet::build_row`]): here only the
+        // support of each row of `A` (first and last nonzero, longest interior run of
+        // zeros), a check for non-finite entries, and the mark `mn = UNBUILT`. A row
+        // whose norm could overflow (by the bound `‖a R⁻¹‖² ≤ n (Σ |a_i| ‖row i‖)²`) is
+        // built now, so that setup still reports it.
         for g in 0..m {
             let a = &qp.a[g];
-            let a_prev = &qp.a[g.saturating_sub(1)];
-            // Costs of both ways, and the support of the row (first and last nonzero,
-            // longest interior run of zeros).
-            let (mut direct, mut delta) = (0, 0);
             let (mut first, mut last, mut gap) = (usize::MAX, 0, (0, 0));
+            let mut bound = 0.0;
             for i in 0..n {
-                delta += (a[i] != a_prev[i]) as usize * (n - i);
                 if a[i] != 0.0 {
-                    direct += n - i;
+                    if !a[i].is_finite() {
+                        return Err(MpcError::NonFiniteData("constraint matrix"));
+                    }
+                    bound += libm::fabs(a[i]) * self.rn[i];
                     if first == usize::MAX {
                         first = i;
                     } else if i - last - 1 > gap.1 - gap.0 {
@@ -688,32 +743,16 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
             } else {
                 [first, last + 1, last + 1, last + 1]
             };
-            let mut row = [0.0; NZ];
-            if g > 0 && delta < direct {
-                row[..n].copy_from_slice(&prev[..n]);
-                for i in 0..n {
-                    let d = a[i] - a_prev[i];
-                    if d != 0.0 {
-                        axpy(d * self.rn[i], &self.rs[i][i..n], &mut row[i..n]);
-                    }
-                }
+            if first == usize::MAX {
+                self.mn[g] = 0.0;
+            } else if (bound * bound * n as f64).is_finite() {
+                self.mn[g] = UNBUILT;
             } else {
-                for i in 0..n {
-                    if a[i] != 0.0 {
-                        axpy(a[i] * self.rn[i], &self.rs[i][i..n], &mut row[i..n]);
-                    }
+                self.build_row(&qp.a, g);
+                if !self.mn[g].is_finite() {
+                    return Err(MpcError::NonFiniteData("constraint matrix"));
                 }
             }
-            let nrm = libm::sqrt(dot(&row[..n], &row[..n]));
-            if !nrm.is_finite() {
-                return Err(MpcError::NonFiniteData("constraint matrix"));
-            }
-            self.mn[g] = nrm;
-            let inv = if nrm > 0.0 { 1.0 / nrm } else { 0.0 };
-            for (x, r) in self.ms[g][..n].iter_mut().zip(&row[..n]) {
-                *x = r * inv;
-            }
-            prev = row;
         }
         // Clear the factor scratch and rebuild the kept working set.
         for row in self.l.iter_mut().take(n) {
@@ -722,8 +761,11 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
         for i in 0..kept {
             let c = self.scratch_ids[i];
             let up = self.upper[i];
-            if c >= NZ && self.mn[c - NZ] == 0.0 {
-                continue;
+            if c >= NZ {
+                if self.mn[c - NZ] == 0.0 {
+                    continue;
+                }
+                self.ensure_row(&qp.a, c - NZ);
             }
             // Rows that became dependent under the new matrices are left out.
             self.try_append(c, up, 0.0);
@@ -752,9 +794,11 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
             self.hi_s[i] = qp.ub[i] / self.rn[i] + shift;
             consistent &= qp.lb[i] <= qp.ub[i];
         }
+        // `scratch_g` keeps the unnormalised shift `A_g R⁻¹ v`; rows not built yet get
+        // their bounds when they are (in `most_violated`).
         for g in 0..m {
-            self.scratch_g[g] = if self.mn[g] > 0.0 {
-                self.a_dot(&qp.a, g, &u) / self.mn[g]
+            self.scratch_g[g] = if self.mn[g] != 0.0 {
+                self.a_dot(&qp.a, g, &u)
             } else {
                 0.0
             };
@@ -762,9 +806,8 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
         for g in 0..m {
             let nrm = self.mn[g];
             if nrm > 0.0 {
-                self.lo_g[g] = qp.bl[g] / nrm + self.scratch_g[g];
-                self.hi_g[g] = qp.bu[g] / nrm + self.scratch_g[g];
-            } else {
+                self.set_row_bounds(qp, g);
+            } else if nrm == 0.0 {
                 consistent &= qp.bl[g] <= 0.0 && qp.bu[g] >= 0.0;
             }
             consistent &= qp.bl[g] <= qp.bu[g];
