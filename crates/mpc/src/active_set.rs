@@ -61,13 +61,18 @@ pub struct ActiveSet<const NZ: usize, const NM: usize> {
     m: usize,
     /// Objective scale `1 / max diag H`.
     obj_scale: f64,
-    /// Rows of `R⁻¹` normalised to unit length (upper triangular, row-major).
+    /// Upper triangle (with the diagonal): rows of `R⁻¹` normalised to unit length,
+    /// built when first needed after a setup. Strictly lower triangle: the Cholesky
+    /// factor `Lc = Rᵀ` of the scaled `H` (row-major).
     rs: [[f64; NZ]; NZ],
-    /// Norms of the rows of `R⁻¹`.
+    /// Diagonal of `Lc`.
+    ld: [f64; NZ],
+    /// Norms of the rows of `R⁻¹` (`UNBUILT` for a row not built since the setup).
     rn: [f64; NZ],
     /// Rows of `A R⁻¹` normalised to unit length.
     ms: [[f64; NZ]; NM],
-    /// Norms of the rows of `A R⁻¹` (0 marks an all-zero row, which is skipped).
+    /// Norms of the rows of `A R⁻¹` (0 marks an all-zero row, which is skipped;
+    /// `UNBUILT` a row not built since the setup).
     mn: [f64; NM],
     /// Lower and upper bounds of the least-distance problem, simple rows.
     lo_s: [f64; NZ],
@@ -77,6 +82,8 @@ pub struct ActiveSet<const NZ: usize, const NM: usize> {
     hi_g: [f64; NM],
     /// `v = R⁻ᵀ f` (scaled objective).
     v: [f64; NZ],
+    /// `R⁻¹ v`: the unnormalised shift of the simple rows' bounds.
+    shift_s: [f64; NZ],
     /// The least-distance iterate `w`.
     w: [f64; NZ],
     /// Working set: constraint ids (`< NZ` simple bound, `≥ NZ` general row `id − NZ`).
@@ -115,11 +122,11 @@ pub struct ActiveSet<const NZ: usize, const NM: usize> {
 
 impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     /// `core::mem::size_of::<ActiveSet<NZ, NM>>()`, spelled out (checked by a test):
-    /// `8·(2·NZ² + NM·NZ + 12·NZ + 5·NM + 1)` bytes of floats (`R⁻¹`, `A R⁻¹`, the
-    /// working-set factor and the vectors), `(2·NZ + 4·NM + 4)` words of indices, the
+    /// `8·(2·NZ² + NM·NZ + 14·NZ + 5·NM + 1)` bytes of floats (`R⁻¹` with the
+    /// Cholesky factor, `A R⁻¹`, the working-set factor and the vectors), `(2·NZ + 4·NM + 4)` words of indices, the
     /// 32-byte settings and `2·NZ + NM` flag bytes, rounded up to 8.
     pub const MEMORY_BYTES: usize = {
-        let floats = 2 * NZ * NZ + NM * NZ + 12 * NZ + 5 * NM + 1;
+        let floats = 2 * NZ * NZ + NM * NZ + 14 * NZ + 5 * NM + 1;
         let words = 2 * NZ + 4 * NM + 4;
         let settings = 32;
         let flags = 2 * NZ + NM;
@@ -135,6 +142,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             m: 0,
             obj_scale: 1.0,
             rs: [[0.0; NZ]; NZ],
+            ld: [0.0; NZ],
             rn: [0.0; NZ],
             ms: [[0.0; NZ]; NM],
             mn: [0.0; NM],
@@ -143,6 +151,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             lo_g: [0.0; NM],
             hi_g: [0.0; NM],
             v: [0.0; NZ],
+            shift_s: [0.0; NZ],
             w: [0.0; NZ],
             ws: [0; NZ],
             upper: [false; NZ],
@@ -223,12 +232,17 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         dot(&a[lo..glo], &x[lo..glo]) + dot(&a[ghi..hi], &x[ghi..hi])
     }
 
-    /// Builds row `g` of `A R⁻¹` (the `A` given to the last setup) from the rows of
-    /// `R⁻¹` over the row's support, normalised, and its norm `mn[g]`.
-    fn build_row(&mut self, a: &[[f64; NZ]; NM], g: usize) {
+    /// Builds row `g` of `A R⁻¹` (`qp.a` is the `A` given to the last setup) from the
+    /// rows of `R⁻¹` over the row's support, normalised, and its norm `mn[g]`.
+    fn build_row(&mut self, qp: &DenseQp<NZ, NM>, g: usize) {
         let n = self.n;
         let [lo, glo, ghi, hi] = self.support[g];
-        let a = &a[g];
+        let a = &qp.a[g];
+        for i in (lo..glo).chain(ghi..hi) {
+            if a[i] != 0.0 {
+                self.ensure_rinv(qp, i);
+            }
+        }
         let row = &mut self.ms[g];
         row[..n].fill(0.0);
         for i in (lo..glo).chain(ghi..hi) {
@@ -244,11 +258,51 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         self.mn[g] = nrm;
     }
 
+    /// Builds row `i` of `R⁻¹`, normalised, and its norm `rn[i]`: `(R⁻¹)ᵢ = Lc⁻¹ e_i`
+    /// (transposed), by forward substitution from entry `i` on.
+    fn build_rinv(&mut self, i: usize) {
+        let n = self.n;
+        let mut y = [0.0; NZ];
+        y[i] = 1.0 / self.ld[i];
+        let mut ss = y[i] * y[i];
+        for j in i + 1..n {
+            y[j] = -dot(&self.rs[j][i..j], &y[i..j]) / self.ld[j];
+            ss += y[j] * y[j];
+        }
+        let nrm = libm::sqrt(ss);
+        self.rn[i] = nrm;
+        let inv = 1.0 / nrm;
+        for (x, v) in self.rs[i][i..n].iter_mut().zip(&y[i..n]) {
+            *x = v * inv;
+        }
+    }
+
+    /// Builds row `i` of `R⁻¹` unless it was built since the last setup, and gives it
+    /// its bounds (from `shift_s`; during a setup they are provisional, and the next
+    /// solve sets them for every built row).
+    #[inline]
+    fn ensure_rinv(&mut self, qp: &DenseQp<NZ, NM>, i: usize) {
+        if self.rn[i] == UNBUILT {
+            self.build_rinv(i);
+            self.set_simple_bounds(qp, i);
+        }
+    }
+
+    /// The least-distance bounds of simple row `i` (built) from the QP's bounds and
+    /// the shift `(R⁻¹ v)_i` in `shift_s`.
+    #[inline]
+    fn set_simple_bounds(&mut self, qp: &DenseQp<NZ, NM>, i: usize) {
+        let nrm = self.rn[i];
+        let shift = self.shift_s[i] / nrm;
+        self.lo_s[i] = qp.lb[i] / nrm + shift;
+        self.hi_s[i] = qp.ub[i] / nrm + shift;
+    }
+
     /// Builds row `g` of `A R⁻¹` unless it was built since the last setup.
     #[inline]
-    fn ensure_row(&mut self, a: &[[f64; NZ]; NM], g: usize) {
+    fn ensure_row(&mut self, qp: &DenseQp<NZ, NM>, g: usize) {
         if self.mn[g] == UNBUILT {
-            self.build_row(a, g);
+            self.build_row(qp, g);
         }
     }
 
@@ -483,24 +537,33 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
 
     /// The most violated row not in `W`, by more than `primal_tol`.
     ///
-    /// The simple rows give `R⁻¹ w` on the way (`(R⁻¹ w)_i = ‖row i‖ · m_i·w`), and a
-    /// general row's value is `M_g w = A_g (R⁻¹ w) / ‖A_g R⁻¹‖`: `A` is sparse (rate
+    /// `R⁻¹ w` comes from one back substitution with `Lcᵀ`: a simple row's value is
+    /// `(R⁻¹ w)_i / ‖row i‖` and a general row's `M_g w = A_g (R⁻¹ w) / ‖A_g R⁻¹‖`: `A` is sparse (rate
     /// rows have two entries) where `M` is dense, so this is cheaper than `M w`.
     ///
-    /// A row of `A R⁻¹` not built yet is tested in `A`'s units first,
-    /// `bl ≤ A_g (R⁻¹ w) − A_g R⁻¹ v ≤ bu`, and built (with its bounds) only when that
-    /// fails, so rows that stay satisfied are never built.
+    /// A row of `R⁻¹` or `A R⁻¹` not built yet is tested in the QP's units first,
+    /// `lb ≤ (R⁻¹ w − R⁻¹ v)_i ≤ ub` or `bl ≤ A_g (R⁻¹ w) − A_g R⁻¹ v ≤ bu`, and built
+    /// (with its bounds) only when that fails, so rows that stay satisfied are never
+    /// built.
     fn most_violated(&mut self, qp: &DenseQp<NZ, NM>) -> Option<(usize, bool)> {
         let n = self.n;
         let mut worst = -self.settings.primal_tol;
         let mut pick = None;
-        let mut u = [0.0; NZ];
+        // u = R⁻¹ w.
+        let mut u = self.w;
+        lct_solve(&self.rs, &self.ld, &mut u[..n]);
         for i in 0..n {
-            let val = self.row_dot(i, &self.w);
-            u[i] = self.rn[i] * val;
             if self.in_ws_s[i] {
                 continue;
             }
+            if self.rn[i] == UNBUILT {
+                let d = u[i] - self.shift_s[i];
+                if !(d > qp.ub[i] || d < qp.lb[i]) {
+                    continue;
+                }
+                self.ensure_rinv(qp, i);
+            }
+            let val = u[i] / self.rn[i];
             if self.hi_s[i] - val < worst {
                 worst = self.hi_s[i] - val;
                 pick = Some((i, true));
@@ -519,7 +582,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
                 if !(d > qp.bu[g] || d < qp.bl[g]) {
                     continue;
                 }
-                self.build_row(&qp.a, g);
+                self.build_row(qp, g);
                 if self.mn[g] == 0.0 {
                     continue;
                 }
@@ -540,13 +603,10 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     /// `z = R⁻¹ (w − v)`.
     fn primal_solution(&mut self) {
         let n = self.n;
-        let mut t = [0.0; NZ];
         for j in 0..n {
-            t[j] = self.w[j] - self.v[j];
+            self.z[j] = self.w[j] - self.v[j];
         }
-        for i in 0..n {
-            self.z[i] = self.rn[i] * dot(&self.rs[i][i..n], &t[i..n]);
-        }
+        lct_solve(&self.rs, &self.ld, &mut self.z[..n]);
     }
 
     /// One step of iterative refinement of `(z, λ)` on the final working set, with
@@ -570,10 +630,8 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             }
         }
         // t = R⁻ᵀ r1.
-        let mut t = [0.0; NZ];
-        for i in 0..n {
-            axpy(self.rn[i] * r1[i], &self.rs[i][i..n], &mut t[i..n]);
-        }
+        let mut t = r1;
+        lc_solve(&self.rs, &self.ld, &mut t[..n]);
         // K δλ = −(r2 / ‖row‖ + M_W t), r2 = b − a·z on the active side.
         for i in 0..k {
             let c = self.ws[i];
@@ -604,8 +662,9 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             }
             self.lam[i] += a;
         }
+        lct_solve(&self.rs, &self.ld, &mut t[..n]);
         for i in 0..n {
-            self.z[i] -= self.rn[i] * dot(&self.rs[i][i..n], &t[i..n]);
+            self.z[i] -= t[i];
         }
     }
 
@@ -675,49 +734,42 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
             return Err(MpcError::NotPositiveDefinite);
         }
         self.obj_scale = 1.0 / hmax;
-        // Cholesky H·s = Lc Lcᵀ into `l` (used as scratch).
+        // Cholesky H·s = Lc Lcᵀ: strictly lower part in `rs`, diagonal in `ld`.
         let s = self.obj_scale;
         for j in 0..n {
-            let d = qp.h[j][j] * s - dot(&self.l[j][..j], &self.l[j][..j]);
+            let d = qp.h[j][j] * s - dot(&self.rs[j][..j], &self.rs[j][..j]);
             if d.is_nan() || d <= 0.0 {
                 return Err(MpcError::NotPositiveDefinite);
             }
             let djj = libm::sqrt(d);
             let inv = 1.0 / djj;
-            self.l[j][j] = djj;
+            self.ld[j] = djj;
             for i in j + 1..n {
-                let x = 0.5 * (qp.h[i][j] + qp.h[j][i]) * s - dot(&self.l[i][..j], &self.l[j][..j]);
-                self.l[i][j] = x * inv;
+                let x =
+                    0.5 * (qp.h[i][j] + qp.h[j][i]) * s - dot(&self.rs[i][..j], &self.rs[j][..j]);
+                self.rs[i][j] = x * inv;
             }
         }
-        // R⁻¹ from R R⁻¹ = I with R = Lcᵀ, bottom row first: row i of R⁻¹ is
-        // (e_i − Σ_{t>i} R_it · row t) / R_ii, a sum of contiguous rows (axpys, whose
-        // entries are independent) rather than a chain of dot products. The factor
-        // 1 / R_ii cancels in the normalisation and only enters the norm.
-        for i in (0..n).rev() {
-            let mut row = [0.0; NZ];
-            row[i] = 1.0;
-            for t in i + 1..n {
-                axpy(
-                    -self.l[t][i] * self.rn[t],
-                    &self.rs[t][t..n],
-                    &mut row[t..n],
-                );
+        // Rows of `R⁻¹` are built lazily too (see [`ActiveSet::build_rinv`]). Their
+        // entries are bounded by `|Lc⁻¹| ≤ M(Lc)⁻¹` (M the comparison matrix; Higham,
+        // Accuracy and Stability, Thm 8.12): `|(R⁻¹)_ij| ≤ y_j` with `M(Lc) y = 1`, so
+        // every row of `R⁻¹` has norm at most `√Y`, `Y = Σ y_j²`.
+        self.rn[..n].fill(UNBUILT);
+        let mut y = [0.0; NZ];
+        let mut yy = 0.0;
+        for j in 0..n {
+            let mut acc = 1.0;
+            for t in 0..j {
+                acc += libm::fabs(self.rs[j][t]) * y[t];
             }
-            let nrm = libm::sqrt(dot(&row[i..n], &row[i..n]));
-            self.rn[i] = nrm / self.l[i][i];
-            let inv = 1.0 / nrm;
-            let out = &mut self.rs[i];
-            out[..i].fill(0.0);
-            for (x, r) in out[i..n].iter_mut().zip(&row[i..n]) {
-                *x = r * inv;
-            }
+            y[j] = acc / self.ld[j];
+            yy += y[j] * y[j];
         }
         // Rows of A R⁻¹ are built lazily (see [`ActiveSet::build_row`]): here only the
         // support of each row of `A` (first and last nonzero, longest interior run of
         // zeros), a check for non-finite entries, and the mark `mn = UNBUILT`. A row
-        // whose norm could overflow (by the bound `‖a R⁻¹‖² ≤ n (Σ |a_i| ‖row i‖)²`) is
-        // built now, so that setup still reports it.
+        // whose norm could overflow (by the bound `‖a R⁻¹‖² ≤ ‖a‖₁² Y`) is built now,
+        // so that setup still reports it.
         for g in 0..m {
             let a = &qp.a[g];
             let (mut first, mut last, mut gap) = (usize::MAX, 0, (0, 0));
@@ -727,7 +779,7 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
                     if !a[i].is_finite() {
                         return Err(MpcError::NonFiniteData("constraint matrix"));
                     }
-                    bound += libm::fabs(a[i]) * self.rn[i];
+                    bound += libm::fabs(a[i]);
                     if first == usize::MAX {
                         first = i;
                     } else if i - last - 1 > gap.1 - gap.0 {
@@ -745,19 +797,16 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
             };
             if first == usize::MAX {
                 self.mn[g] = 0.0;
-            } else if (bound * bound * n as f64).is_finite() {
+            } else if (bound * bound * yy).is_finite() {
                 self.mn[g] = UNBUILT;
             } else {
-                self.build_row(&qp.a, g);
+                self.build_row(qp, g);
                 if !self.mn[g].is_finite() {
                     return Err(MpcError::NonFiniteData("constraint matrix"));
                 }
             }
         }
-        // Clear the factor scratch and rebuild the kept working set.
-        for row in self.l.iter_mut().take(n) {
-            row[..n].fill(0.0);
-        }
+        // Rebuild the kept working set.
         for i in 0..kept {
             let c = self.scratch_ids[i];
             let up = self.upper[i];
@@ -765,7 +814,9 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
                 if self.mn[c - NZ] == 0.0 {
                     continue;
                 }
-                self.ensure_row(&qp.a, c - NZ);
+                self.ensure_row(qp, c - NZ);
+            } else {
+                self.ensure_rinv(qp, c);
             }
             // Rows that became dependent under the new matrices are left out.
             self.try_append(c, up, 0.0);
@@ -778,20 +829,20 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
         if n == 0 {
             return SolveInfo::default();
         }
-        // v = R⁻ᵀ f·s.
-        self.v[..n].fill(0.0);
+        // v = R⁻ᵀ f·s (Lc v = f·s), and the shifts u = R⁻¹ v (Lcᵀ u = v); rows of
+        // `R⁻¹` not built yet get their bounds when they are (in `most_violated`).
         for i in 0..n {
-            let a = self.rn[i] * qp.f[i] * self.obj_scale;
-            axpy(a, &self.rs[i][i..n], &mut self.v[i..n]);
+            self.v[i] = qp.f[i] * self.obj_scale;
         }
-        // Least-distance bounds; `M_g v = A_g R⁻¹ v / ‖A_g R⁻¹‖` as in `most_violated`.
+        lc_solve(&self.rs, &self.ld, &mut self.v[..n]);
         let mut consistent = true;
-        let mut u = [0.0; NZ];
+        let mut u = self.v;
+        lct_solve(&self.rs, &self.ld, &mut u[..n]);
+        self.shift_s[..n].copy_from_slice(&u[..n]);
         for i in 0..n {
-            let shift = dot(&self.rs[i][i..n], &self.v[i..n]);
-            u[i] = self.rn[i] * shift;
-            self.lo_s[i] = qp.lb[i] / self.rn[i] + shift;
-            self.hi_s[i] = qp.ub[i] / self.rn[i] + shift;
+            if self.rn[i] != UNBUILT {
+                self.set_simple_bounds(qp, i);
+            }
             consistent &= qp.lb[i] <= qp.ub[i];
         }
         // `scratch_g` keeps the unnormalised shift `A_g R⁻¹ v`; rows not built yet get
@@ -910,6 +961,27 @@ fn back_substitute<const NZ: usize>(l: &[[f64; NZ]; NZ], x: &mut [f64]) {
     for j in (1..x.len()).rev() {
         let (head, tail) = x.split_at_mut(j);
         axpy(-tail[0], &l[j][..j], head);
+    }
+}
+
+/// Solves `Lc x = b` in place (`Lc`: strictly lower part of the leading `x.len()`
+/// rows of `rs`, diagonal `ld`), row by row with one dot product each.
+#[inline]
+fn lc_solve<const NZ: usize>(rs: &[[f64; NZ]; NZ], ld: &[f64; NZ], x: &mut [f64]) {
+    for j in 0..x.len() {
+        let (head, tail) = x.split_at_mut(j);
+        tail[0] = (tail[0] - dot(&rs[j][..j], head)) / ld[j];
+    }
+}
+
+/// Solves `Lcᵀ x = b` in place, column by column: each solved entry is subtracted
+/// from the ones above it with one contiguous axpy over a row of `Lc`.
+#[inline]
+fn lct_solve<const NZ: usize>(rs: &[[f64; NZ]; NZ], ld: &[f64; NZ], x: &mut [f64]) {
+    for j in (0..x.len()).rev() {
+        let (head, tail) = x.split_at_mut(j);
+        tail[0] /= ld[j];
+        axpy(-tail[0], &rs[j][..j], head);
     }
 }
 
