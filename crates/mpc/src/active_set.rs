@@ -767,35 +767,51 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
         }
         // Rows of A R⁻¹ are built lazily (see [`ActiveSet::build_row`]): here only the
         // support of each row of `A` (first and last nonzero, longest interior run of
-        // zeros), a check for non-finite entries, and the mark `mn = UNBUILT`. A row
-        // whose norm could overflow (by the bound `‖a R⁻¹‖² ≤ ‖a‖₁² Y`) is built now,
-        // so that setup still reports it.
+        // zeros; the previous setup's is kept while it still covers every nonzero, as
+        // it does when only the model changes) and the mark `mn = UNBUILT`. A row whose
+        // norm could overflow (by the bound `‖a R⁻¹‖² ≤ ‖a‖₁² Y`) or that holds a
+        // non-finite entry is built now, so that setup still reports it.
         for g in 0..m {
             let a = &qp.a[g];
-            let (mut first, mut last, mut gap) = (usize::MAX, 0, (0, 0));
+            let [lo, glo, ghi, hi] = self.support[g];
+            let kept_support = hi <= n
+                && if lo == hi {
+                    is_zero(&a[..n])
+                } else {
+                    a[lo] != 0.0
+                        && a[hi - 1] != 0.0
+                        && is_zero(&a[..lo])
+                        && is_zero(&a[glo..ghi])
+                        && is_zero(&a[hi..n])
+                };
             let mut bound = 0.0;
-            for i in 0..n {
-                if a[i] != 0.0 {
-                    if !a[i].is_finite() {
-                        return Err(MpcError::NonFiniteData("constraint matrix"));
-                    }
-                    bound += libm::fabs(a[i]);
-                    if first == usize::MAX {
-                        first = i;
-                    } else if i - last - 1 > gap.1 - gap.0 {
-                        gap = (last + 1, i);
-                    }
-                    last = i;
+            if kept_support {
+                for x in a[lo..glo].iter().chain(&a[ghi..hi]) {
+                    bound += libm::fabs(*x);
                 }
-            }
-            self.support[g] = if first == usize::MAX {
-                [0; 4]
-            } else if gap.1 > gap.0 {
-                [first, gap.0, gap.1, last + 1]
             } else {
-                [first, last + 1, last + 1, last + 1]
-            };
-            if first == usize::MAX {
+                let (mut first, mut last, mut gap) = (usize::MAX, 0, (0, 0));
+                for i in 0..n {
+                    if a[i] != 0.0 {
+                        bound += libm::fabs(a[i]);
+                        if first == usize::MAX {
+                            first = i;
+                        } else if i - last - 1 > gap.1 - gap.0 {
+                            gap = (last + 1, i);
+                        }
+                        last = i;
+                    }
+                }
+                self.support[g] = if first == usize::MAX {
+                    [0; 4]
+                } else if gap.1 > gap.0 {
+                    [first, gap.0, gap.1, last + 1]
+                } else {
+                    [first, last + 1, last + 1, last + 1]
+                };
+            }
+            let [lo, _, _, hi] = self.support[g];
+            if lo == hi {
                 self.mn[g] = 0.0;
             } else if (bound * bound * yy).is_finite() {
                 self.mn[g] = UNBUILT;
@@ -983,6 +999,12 @@ fn lct_solve<const NZ: usize>(rs: &[[f64; NZ]; NZ], ld: &[f64; NZ], x: &mut [f64
         tail[0] /= ld[j];
         axpy(-tail[0], &rs[j][..j], head);
     }
+}
+
+/// All entries are zero (either sign).
+#[inline]
+fn is_zero(x: &[f64]) -> bool {
+    x.iter().all(|v| *v == 0.0)
 }
 
 #[inline]
