@@ -29,6 +29,17 @@
 //! The objective is scaled so that `max diag H = 1` and rows are unit-length, so the
 //! tolerances are distances in the decision variables' own units.
 //!
+//! # Lazy rows
+//! Setup computes only the Cholesky factor `Lc = Rᵀ`; a row of `R⁻¹` (by forward
+//! substitution with `Lc`) or of `A R⁻¹` is built the first time it is needed after a
+//! setup, and most rows never are. The constraint checks do not need them: `R⁻¹ w`
+//! and `R⁻¹ v` are back substitutions with `Lcᵀ`, and a row not built yet is tested in
+//! the QP's own units (`lb ≤ z_i ≤ ub`, `bl ≤ A_g z ≤ bu`, with `A` sparse); only a
+//! violated row is built and normalised. Everything that reads `M` itself (the
+//! working-set factor, `w = −M_Wᵀ λ`, the refinement, the multipliers) reads rows of
+//! the working set, which were built when they entered it. When the model changes on
+//! every step (Coupling-Torque MPC), this removes most of the setup.
+//!
 //! # Warm start
 //! `W` and its factor survive from one solve to the next (the factor depends only on
 //! which rows are in `W`, not on the bounds). Each solve restarts from `λ = 0` on the
@@ -95,6 +106,10 @@ pub struct ActiveSet<const NZ: usize, const NM: usize> {
     in_ws_s: [bool; NZ],
     /// Membership flags, general rows.
     in_ws_g: [bool; NM],
+    /// Solves since the last setup, capped at 2; from the second on, every row of
+    /// `R⁻¹` is built and products with `R⁻¹` use it (independent dot products)
+    /// instead of the triangular solves with `Lc` (a dependent chain).
+    phase: u8,
     /// Unit lower-triangular factor of `M_W M_Wᵀ` (row-major, strictly lower part used).
     l: [[f64; NZ]; NZ],
     /// Diagonal of the factor.
@@ -124,12 +139,12 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     /// `core::mem::size_of::<ActiveSet<NZ, NM>>()`, spelled out (checked by a test):
     /// `8·(2·NZ² + NM·NZ + 14·NZ + 5·NM + 1)` bytes of floats (`R⁻¹` with the
     /// Cholesky factor, `A R⁻¹`, the working-set factor and the vectors), `(2·NZ + 4·NM + 4)` words of indices, the
-    /// 32-byte settings and `2·NZ + NM` flag bytes, rounded up to 8.
+    /// 32-byte settings and `2·NZ + NM + 1` flag bytes, rounded up to 8.
     pub const MEMORY_BYTES: usize = {
         let floats = 2 * NZ * NZ + NM * NZ + 14 * NZ + 5 * NM + 1;
         let words = 2 * NZ + 4 * NM + 4;
         let settings = 32;
-        let flags = 2 * NZ + NM;
+        let flags = 2 * NZ + NM + 1;
         let raw = floats * 8 + words * core::mem::size_of::<usize>() + settings + flags;
         raw.div_ceil(8) * 8
     };
@@ -158,6 +173,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             n_active: 0,
             in_ws_s: [false; NZ],
             in_ws_g: [false; NM],
+            phase: 0,
             l: [[0.0; NZ]; NZ],
             dg: [0.0; NZ],
             lam: [0.0; NZ],
@@ -296,6 +312,35 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         let shift = self.shift_s[i] / nrm;
         self.lo_s[i] = qp.lb[i] / nrm + shift;
         self.hi_s[i] = qp.ub[i] / nrm + shift;
+    }
+
+    /// `x ← R⁻¹ x`: with every row of `R⁻¹` built, one dot product per entry;
+    /// otherwise a back substitution with `Lcᵀ`.
+    fn r_inv(&self, x: &mut [f64; NZ]) {
+        let n = self.n;
+        if self.phase == 2 {
+            let t = *x;
+            for i in 0..n {
+                x[i] = self.rn[i] * dot(&self.rs[i][i..n], &t[i..n]);
+            }
+        } else {
+            lct_solve(&self.rs, &self.ld, &mut x[..n]);
+        }
+    }
+
+    /// `x ← R⁻ᵀ x`: with every row of `R⁻¹` built, a sum of its rows; otherwise a
+    /// forward substitution with `Lc`.
+    fn r_inv_t(&self, x: &mut [f64; NZ]) {
+        let n = self.n;
+        if self.phase == 2 {
+            let t = *x;
+            x[..n].fill(0.0);
+            for i in 0..n {
+                axpy(self.rn[i] * t[i], &self.rs[i][i..n], &mut x[i..n]);
+            }
+        } else {
+            lc_solve(&self.rs, &self.ld, &mut x[..n]);
+        }
     }
 
     /// Builds row `g` of `A R⁻¹` unless it was built since the last setup.
@@ -549,10 +594,21 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         let n = self.n;
         let mut worst = -self.settings.primal_tol;
         let mut pick = None;
-        // u = R⁻¹ w.
+        // u = R⁻¹ w; with every row of `R⁻¹` built, `m_i·w` directly and
+        // `u_i = ‖row i‖ · m_i·w` (no division).
+        let full = self.phase == 2;
         let mut u = self.w;
-        lct_solve(&self.rs, &self.ld, &mut u[..n]);
+        if !full {
+            self.r_inv(&mut u);
+        }
         for i in 0..n {
+            let val = if full {
+                let val = self.row_dot(i, &self.w);
+                u[i] = self.rn[i] * val;
+                val
+            } else {
+                u[i] / self.rn[i]
+            };
             if self.in_ws_s[i] {
                 continue;
             }
@@ -563,7 +619,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
                 }
                 self.ensure_rinv(qp, i);
             }
-            let val = u[i] / self.rn[i];
+            let val = if full { val } else { u[i] / self.rn[i] };
             if self.hi_s[i] - val < worst {
                 worst = self.hi_s[i] - val;
                 pick = Some((i, true));
@@ -606,7 +662,9 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         for j in 0..n {
             self.z[j] = self.w[j] - self.v[j];
         }
-        lct_solve(&self.rs, &self.ld, &mut self.z[..n]);
+        let mut z = self.z;
+        self.r_inv(&mut z);
+        self.z = z;
     }
 
     /// One step of iterative refinement of `(z, λ)` on the final working set, with
@@ -631,7 +689,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         }
         // t = R⁻ᵀ r1.
         let mut t = r1;
-        lc_solve(&self.rs, &self.ld, &mut t[..n]);
+        self.r_inv_t(&mut t);
         // K δλ = −(r2 / ‖row‖ + M_W t), r2 = b − a·z on the active side.
         for i in 0..k {
             let c = self.ws[i];
@@ -662,7 +720,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             }
             self.lam[i] += a;
         }
-        lct_solve(&self.rs, &self.ld, &mut t[..n]);
+        self.r_inv(&mut t);
         for i in 0..n {
             self.z[i] -= t[i];
         }
@@ -755,6 +813,7 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
         // Accuracy and Stability, Thm 8.12): `|(R⁻¹)_ij| ≤ y_j` with `M(Lc) y = 1`, so
         // every row of `R⁻¹` has norm at most `√Y`, `Y = Σ y_j²`.
         self.rn[..n].fill(UNBUILT);
+        self.phase = 0;
         let mut y = [0.0; NZ];
         let mut yy = 0.0;
         for j in 0..n {
@@ -850,10 +909,18 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
         for i in 0..n {
             self.v[i] = qp.f[i] * self.obj_scale;
         }
-        lc_solve(&self.rs, &self.ld, &mut self.v[..n]);
+        if self.phase == 1 {
+            for i in 0..n {
+                self.ensure_rinv(qp, i);
+            }
+        }
+        self.phase = (self.phase + 1).min(2);
+        let mut v = self.v;
+        self.r_inv_t(&mut v);
+        self.v = v;
         let mut consistent = true;
         let mut u = self.v;
-        lct_solve(&self.rs, &self.ld, &mut u[..n]);
+        self.r_inv(&mut u);
         self.shift_s[..n].copy_from_slice(&u[..n]);
         for i in 0..n {
             if self.rn[i] != UNBUILT {
