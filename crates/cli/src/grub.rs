@@ -23,10 +23,11 @@ use crate::reference::StepSequence;
 use crate::runner::{run, LoopTiming};
 use crate::setup::invalid;
 pub use crate::setup::SetupError;
-use nalgebra::{SMatrix, Vector1, Vector2, Vector3, Vector4};
+use nalgebra::{SMatrix, SVector, Vector1, Vector2, Vector3, Vector4};
 use softctl_adapt::mrac::{Mrac, MracSettings, OmegaPath};
 use softctl_adapt::pid::{AntiWindup, IsaGains, Pid, PidSettings};
 use softctl_adapt::regressor::{grub as grub_regressor, GRUB_PARAMS};
+use softctl_adapt::rls::{GrubInertiaEstimator, Rls, RlsSettings};
 use softctl_mpc::{GrubMpc, Limits, LinearModel, MpcSettings, Preview, Scaling, Weights};
 use softctl_plant::discretize::expm_and_integral;
 use softctl_plant::grub::{Grub, GrubParams, PAPER_PAYLOAD_KG};
@@ -86,6 +87,9 @@ pub struct GrubSetup {
     pub mrac_sigma: f64,
     /// MRAC: reference-model rate α, 1/s (Eq 8).
     pub mrac_alpha: f64,
+    /// Run paper A's RLS inertia estimate (Section III) alongside the controller,
+    /// starting from this guess, kg·m² (`None`: off).
+    pub rls_initial_inertia: Option<f64>,
 }
 
 /// Mean chamber pressure of the PID's pressure difference, Pa (assumed: half the
@@ -123,6 +127,7 @@ impl Default for GrubSetup {
             // Eq 8's α is not given). Slower references make q_err large exactly when
             // the MPC moves fastest.
             mrac_alpha: 5.0,
+            rls_initial_inertia: None,
         }
     }
 }
@@ -188,6 +193,14 @@ impl GrubSetup {
         if !(self.pressure_noise_psi.is_finite() && self.pressure_noise_psi >= 0.0) {
             return Err(invalid("pressure_noise_psi", "must be finite and ≥ 0"));
         }
+        if let Some(i0) = self.rls_initial_inertia {
+            if !(i0.is_finite() && i0 > 0.0) {
+                return Err(invalid(
+                    "rls_initial_inertia",
+                    format!("must be finite and > 0, got {i0}"),
+                ));
+            }
+        }
         for (field, v) in [
             ("mrac_gamma", self.mrac_gamma),
             ("mrac_sigma", self.mrac_sigma),
@@ -229,6 +242,10 @@ pub struct GrubRun {
     pub omega: Vec<f64>,
     /// MRAC's reference q_ref at each tick (q_goal without MRAC), rad.
     pub q_ref: Vec<f64>,
+    /// RLS inertia estimate at each tick, kg·m² (NaN when the estimate is off).
+    pub inertia_estimate: Vec<f64>,
+    /// The truth's inertia, kg·m².
+    pub true_inertia: f64,
     /// Solver iterations at each tick (0 for PID).
     pub iterations: Vec<usize>,
     /// Ticks whose solve did not end optimal.
@@ -373,6 +390,85 @@ impl MpcStack {
     }
 }
 
+/// Paper A's Section III: the Grub's inertia by recursive least squares, run on the
+/// sensors alone.
+///
+/// The regression is `q̈ = (1/I) τ_known`: `q̈` and `q̇` at the previous tick come from
+/// central differences of the last three angles, `τ_known` (chambers, stiffness,
+/// damping, gravity of the known tip mass: only `I` is unknown) from that tick's angle
+/// and pressures. Estimating `1/I` with the torque as the regressor, rather than `I`
+/// with `q̈` as the regressor (`softctl_adapt::rls::GrubInertiaEstimator`), keeps the
+/// twice-differenced encoder noise out of the regressor: noise in a regressor biases
+/// least squares toward zero (errors in variables), noise in the output does not.
+/// Smallest known torque that updates the inertia estimate, N·m (assumed: ten times
+/// the torque the pressure-sensor noise alone makes, 2 · 0.05 psi · 1.35 N·m/psi).
+const EXCITATION_TORQUE: f64 = 1.0;
+
+struct InertiaEstimate {
+    model: Grub,
+    rls: Rls<1>,
+    h: f64,
+    /// The last two measurements `[q, p⁺, p⁻]`, newest first.
+    history: [Option<Vector3<f64>>; 2],
+}
+
+impl InertiaEstimate {
+    fn new(truth: &Grub, initial: f64, h: f64) -> Result<Self, SetupError> {
+        Ok(InertiaEstimate {
+            model: *truth,
+            rls: Rls::new(RlsSettings::default(), SVector::from([1.0 / initial]))
+                .map_err(SetupError::Baseline)?,
+            h,
+            history: [None, None],
+        })
+    }
+
+    fn inertia(&self) -> f64 {
+        1.0 / self.rls.estimate()[0]
+    }
+
+    fn update(&mut self, y: &Vector3<f64>) -> f64 {
+        if !y.iter().all(|v| v.is_finite()) {
+            return self.inertia();
+        }
+        if let [Some(y1), Some(y2)] = self.history {
+            let h = self.h;
+            let qdd = (y[0] - 2.0 * y1[0] + y2[0]) / (h * h);
+            let qd = (y[0] - y2[0]) / (2.0 * h);
+            let tau = GrubInertiaEstimator::known_torque(
+                &self.model,
+                &Vector4::new(qd, y1[0], y1[1], y1[2]),
+            );
+            // Excitation gate: near rest τ_known and q̈ are both noise, and updating on
+            // them lets the forgetting factor drift the estimate (assumed threshold).
+            if tau.abs() > EXCITATION_TORQUE {
+                self.rls.update(&SVector::from([tau]), qdd);
+            }
+        }
+        self.history = [Some(*y), self.history[0]];
+        self.inertia()
+    }
+}
+
+impl GrubRun {
+    /// Seconds after the first step command until the RLS inertia estimate stays within
+    /// `band` (0.05 = ±5 %) of the truth for the rest of the run (paper A: 0.4 s for
+    /// ±5 %). `None` when the estimate is off or never settles.
+    pub fn inertia_settling_time(&self, band: f64) -> Option<f64> {
+        let first_step = (1..self.q_goal.len()).find(|&k| self.q_goal[k] != self.q_goal[k - 1])?;
+        let outside = |k: usize| {
+            let e = self.inertia_estimate[k];
+            !(e.is_finite() && (e - self.true_inertia).abs() <= band * self.true_inertia)
+        };
+        if outside(self.t.len() - 1) {
+            return None;
+        }
+        let last_out = (first_step..self.t.len()).rev().find(|&k| outside(k));
+        let settled = last_out.map_or(first_step, |k| k + 1);
+        Some(self.t[settled] - self.t[first_step])
+    }
+}
+
 fn pid_stack(setup: &GrubSetup) -> Result<Pid, SetupError> {
     // Gains in Pa of pressure difference per rad (assumed, tuned by hand on this model:
     // the loop must beat the loaded link's ≈1.9 N·m/rad net negative stiffness, and
@@ -434,10 +530,17 @@ pub fn run_grub(setup: &GrubSetup) -> Result<GrubRun, SetupError> {
         omega: Vec::new(),
         q_ref: Vec::new(),
         iterations: Vec::new(),
+        inertia_estimate: Vec::new(),
+        true_inertia: grub.inertia(),
         solver_failures: 0,
         metrics: step_metrics(&[], &[], 1.0),
     };
     let mut last = Vec::new();
+    let mut inertia = match setup.rls_initial_inertia {
+        Some(i0) => Some(InertiaEstimate::new(&grub, i0, setup.dt_control)?),
+        None => None,
+    };
+    let mut estimates = Vec::new();
     run(
         &grub,
         x0,
@@ -460,6 +563,7 @@ pub fn run_grub(setup: &GrubSetup) -> Result<GrubRun, SetupError> {
             };
             let u = d.u;
             last.push(d);
+            estimates.push(inertia.as_mut().map_or(f64::NAN, |e| e.update(y)));
             u
         },
         |tick| {
@@ -477,6 +581,7 @@ pub fn run_grub(setup: &GrubSetup) -> Result<GrubRun, SetupError> {
         out.iterations.push(d.iterations);
         out.solver_failures += usize::from(!d.optimal);
     }
+    out.inertia_estimate = estimates;
     out.metrics = step_metrics(&out.q_goal, &out.q, timing.dt_control);
     Ok(out)
 }
@@ -528,6 +633,10 @@ impl GrubRun {
             &[
                 ("omega_rad_s2", "MRAC Ω, rad/s²"),
                 ("solver_iterations", "QP iterations this tick"),
+                (
+                    "inertia_estimate_kg_m2",
+                    "RLS inertia estimate, kg·m² (null when off)",
+                ),
             ],
         )?;
         for k in 0..self.t.len() {
@@ -536,7 +645,15 @@ impl GrubRun {
             log.write(meas, t, &self.y[k])?;
             log.write(reference, t, &[self.q_goal[k], self.q_ref[k]])?;
             log.write(input, t, &self.u[k])?;
-            log.write(controller, t, &[self.omega[k], self.iterations[k] as f64])?;
+            log.write(
+                controller,
+                t,
+                &[
+                    self.omega[k],
+                    self.iterations[k] as f64,
+                    self.inertia_estimate[k],
+                ],
+            )?;
         }
         log.finish()
     }
@@ -609,6 +726,28 @@ mod tests {
             adaptive.goal_error < 0.8 * nominal.goal_error,
             "{adaptive:?} vs {nominal:?}"
         );
+    }
+
+    #[test]
+    fn rls_finds_the_inertia_from_a_tenfold_wrong_guess() {
+        let r = run_grub(&GrubSetup {
+            rls_initial_inertia: Some(0.01),
+            ..setup(GrubControl::Mpc)
+        })
+        .unwrap();
+        assert_eq!(r.inertia_estimate[0], 0.01);
+        assert!(r.inertia_estimate.iter().all(|e| e.is_finite()));
+        // From 20 Hz samples of a fast step response the estimate settles about 7 %
+        // high (the central differences' discretisation error); it stays within 15 %.
+        let last = *r.inertia_estimate.last().unwrap();
+        assert!(
+            (last - r.true_inertia).abs() < 0.15 * r.true_inertia,
+            "{last}"
+        );
+        assert!(r.inertia_settling_time(0.15).is_some_and(|t| t < 1.0));
+        // Off by default.
+        let off = run_grub(&setup(GrubControl::Mpc)).unwrap();
+        assert!(off.inertia_estimate.iter().all(|e| e.is_nan()));
     }
 
     #[test]

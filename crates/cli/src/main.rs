@@ -48,6 +48,9 @@ enum Command {
         /// MRAC reference-model rate α, 1/s.
         #[arg(long, allow_negative_numbers = true)]
         alpha: Option<f64>,
+        /// Also run paper A's RLS inertia estimate, starting from this guess, kg·m².
+        #[arg(long, allow_negative_numbers = true)]
+        rls: Option<f64>,
         /// Where to write the MCAP log.
         #[arg(long, default_value = "runs/grub.mcap")]
         out: std::path::PathBuf,
@@ -161,6 +164,17 @@ fn print_grub(r: &softctl_cli::grub::GrubRun, path: &std::path::Path) {
         m.rise_time,
         r.solver_failures
     );
+    if let Some(last) = r.inertia_estimate.last().filter(|e| e.is_finite()) {
+        let settle = r
+            .inertia_settling_time(0.05)
+            .map_or("never".to_string(), |s| {
+                format!("{s:.2} s after the first step")
+            });
+        println!(
+            "RLS inertia: {last:.4} kg·m² at the end (truth {:.4}); within ±5 % from {settle}",
+            r.true_inertia
+        );
+    }
     println!(
         "log: {} (open in Foxglove, or read with the mcap Python package)",
         path.display()
@@ -216,6 +230,7 @@ fn real_main() -> Result<()> {
             gamma,
             sigma,
             alpha,
+            rls,
             out,
         } => {
             prepare_log(&out)?;
@@ -227,6 +242,7 @@ fn real_main() -> Result<()> {
                 mrac_gamma: gamma.unwrap_or(base.mrac_gamma),
                 mrac_sigma: sigma.unwrap_or(base.mrac_sigma),
                 mrac_alpha: alpha.unwrap_or(base.mrac_alpha),
+                rls_initial_inertia: rls,
                 ..base
             })?;
             let path = r.write_mcap(&out)?;
