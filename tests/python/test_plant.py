@@ -68,6 +68,16 @@ def test_default_run_tracks_its_steps_and_its_log_reads_in_python(tmp_path):
     assert math.isfinite(r["rms_deg"])
 
 
+def test_run_grub_mrac_cuts_the_goal_error_of_a_wrong_model():
+    nominal = softctl.run_grub("mpc", model_inertia=0.01, goals_deg=[0, 20, -20], seed=2)
+    adaptive = softctl.run_grub("mrac-mpc", model_inertia=0.01, goals_deg=[0, 20, -20], seed=2)
+    assert nominal["controller"] == "Nominal MPC" and adaptive["controller"] == "MRAC/MPC"
+    assert nominal["x"].shape == (len(nominal["t"]), 4)
+    assert np.all(np.isnan(nominal["inertia_estimate"]))
+    assert adaptive["goal_error_deg"] < nominal["goal_error_deg"]
+    assert np.any(adaptive["omega"] != 0.0)
+
+
 @pytest.mark.parametrize(
     "call, exc, words",
     [
@@ -78,6 +88,9 @@ def test_default_run_tracks_its_steps_and_its_log_reads_in_python(tmp_path):
         (lambda: softctl.Grub().simulate([0, 0, 0, 0], [0, 0], duration=0.0), ValueError, "duration"),
         (lambda: softctl.zoh([[1.0, 2.0, 3.0]], [[1.0]], [0.0], 0.1), ValueError, "a"),
         (lambda: softctl.carr_lengths("abc"), TypeError, "theta must be an array of floats"),
+        (lambda: softctl.run_grub("lqr"), ValueError, "controller must be one of"),
+        (lambda: softctl.run_grub(model_inertia=-1.0), ValueError, "model_inertia"),
+        (lambda: softctl.run_grub(goals_deg=[0.0, 500.0]), ValueError, "goals_deg"),
     ],
 )
 def test_bad_arguments_raise_clear_python_errors(call, exc, words):

@@ -333,10 +333,40 @@ fn zoh<'py>(
     }
 }
 
-/// The built-in default closed-loop run (the Grub with 3 lb under nominal MPC). Returns a
-/// dict of numpy arrays `t`, `q_goal`, `q` (rad), `u` (n × 2, Pa) and the metrics
-/// `rms_deg`, `goal_error_deg`, `rise_time_s`; with `mcap_path`, also writes the run's
-/// MCAP log there.
+/// A Grub run as a dict of numpy arrays and metrics.
+fn grub_run_to_py<'py>(
+    py: Python<'py>,
+    r: &softctl_cli::grub::GrubRun,
+    mcap_path: Option<std::path::PathBuf>,
+) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    if let Some(path) = mcap_path {
+        r.write_mcap(&path)
+            .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("mcap_path: {e}")))?;
+    }
+    let d = pyo3::types::PyDict::new(py);
+    d.set_item("controller", r.controller)?;
+    d.set_item("t", PyArray1::from_slice(py, &r.t))?;
+    d.set_item("q_goal", PyArray1::from_slice(py, &r.q_goal))?;
+    d.set_item("q", PyArray1::from_slice(py, &r.q))?;
+    d.set_item("q_ref", PyArray1::from_slice(py, &r.q_ref))?;
+    d.set_item("omega", PyArray1::from_slice(py, &r.omega))?;
+    d.set_item(
+        "inertia_estimate",
+        PyArray1::from_slice(py, &r.inertia_estimate),
+    )?;
+    let x = Array2::from_shape_fn((r.x.len(), 4), |(k, j)| r.x[k][j]);
+    d.set_item("x", x.into_pyarray(py))?;
+    let u = Array2::from_shape_fn((r.u.len(), 2), |(k, j)| r.u[k][j]);
+    d.set_item("u", u.into_pyarray(py))?;
+    d.set_item("rms_deg", rad_to_deg(r.metrics.rms))?;
+    d.set_item("goal_error_deg", rad_to_deg(r.metrics.goal_error))?;
+    d.set_item("rise_time_s", r.metrics.rise_time)?;
+    d.set_item("solver_failures", r.solver_failures)?;
+    Ok(d)
+}
+
+/// The built-in default closed-loop run (the Grub with 3 lb under nominal MPC); see
+/// [`run_grub`] for what it returns.
 #[pyfunction]
 #[pyo3(signature = (seed = 1, mcap_path = None))]
 fn run_default<'py>(
@@ -351,20 +381,63 @@ fn run_default<'py>(
     let r = py
         .detach(|| softctl_cli::grub::run_grub(&setup))
         .map_err(|e| PyValueError::new_err(e.to_string()))?;
-    if let Some(path) = mcap_path {
-        r.write_mcap(&path)
-            .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("mcap_path: {e}")))?;
-    }
-    let d = pyo3::types::PyDict::new(py);
-    d.set_item("t", PyArray1::from_slice(py, &r.t))?;
-    d.set_item("q_goal", PyArray1::from_slice(py, &r.q_goal))?;
-    d.set_item("q", PyArray1::from_slice(py, &r.q))?;
-    let u = Array2::from_shape_fn((r.u.len(), 2), |(k, j)| r.u[k][j]);
-    d.set_item("u", u.into_pyarray(py))?;
-    d.set_item("rms_deg", rad_to_deg(r.metrics.rms))?;
-    d.set_item("goal_error_deg", rad_to_deg(r.metrics.goal_error))?;
-    d.set_item("rise_time_s", r.metrics.rise_time)?;
-    Ok(d)
+    grub_run_to_py(py, &r, mcap_path)
+}
+
+/// One closed-loop Grub run (paper A) with `controller` one of `"pid"`, `"mpc"`,
+/// `"mrac-mpc"` (Ω in the prediction model, Eq 7) or `"mrac-input"` (Eq 12). Returns a
+/// dict of numpy arrays `t`, `q_goal`, `q`, `q_ref` (rad), `x` (n × 4), `u` (n × 2, Pa),
+/// `omega`, `inertia_estimate` (NaN unless `rls_initial_inertia` is given), and the
+/// metrics `rms_deg`, `goal_error_deg`, `rise_time_s`, `solver_failures`.
+#[pyfunction]
+#[pyo3(signature = (
+    controller = "mpc",
+    payload_kg = softctl_plant::grub::PAPER_PAYLOAD_KG,
+    model_inertia = 0.1,
+    goals_deg = None,
+    hold_s = 10.0,
+    seed = 1,
+    rls_initial_inertia = None,
+    mcap_path = None,
+))]
+fn run_grub<'py>(
+    py: Python<'py>,
+    controller: &str,
+    payload_kg: f64,
+    model_inertia: f64,
+    goals_deg: Option<Vec<f64>>,
+    hold_s: f64,
+    seed: u64,
+    rls_initial_inertia: Option<f64>,
+    mcap_path: Option<std::path::PathBuf>,
+) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    use softctl_adapt::mrac::OmegaPath;
+    use softctl_cli::grub::{GrubControl, GrubSetup};
+    let control = match controller {
+        "pid" => GrubControl::Pid,
+        "mpc" => GrubControl::Mpc,
+        "mrac-mpc" => GrubControl::MracMpc(OmegaPath::PredictionModel),
+        "mrac-input" => GrubControl::MracMpc(OmegaPath::Input),
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "controller must be one of \"pid\", \"mpc\", \"mrac-mpc\", \"mrac-input\", got {other:?}"
+            )))
+        }
+    };
+    let base = GrubSetup::for_control(control);
+    let setup = GrubSetup {
+        payload_kg,
+        model_inertia,
+        goals_deg: goals_deg.unwrap_or(base.goals_deg.clone()),
+        hold: hold_s,
+        seed,
+        rls_initial_inertia,
+        ..base
+    };
+    let r = py
+        .detach(|| softctl_cli::grub::run_grub(&setup))
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    grub_run_to_py(py, &r, mcap_path)
 }
 
 /// The compiled core of the `softctl` package.
@@ -376,6 +449,7 @@ fn _softctl(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(carr_angles, m)?)?;
     m.add_function(wrap_pyfunction!(zoh, m)?)?;
     m.add_function(wrap_pyfunction!(run_default, m)?)?;
+    m.add_function(wrap_pyfunction!(run_grub, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -12,6 +12,7 @@ from softctl._softctl import (
     carr_angles,
     carr_lengths,
     run_default,
+    run_grub,
     zoh,
 )
 
@@ -30,5 +31,6 @@ __all__ = [
     "carr_angles",
     "carr_lengths",
     "run_default",
+    "run_grub",
     "zoh",
 ]

@@ -1,5 +1,5 @@
 import os
-from typing import Any, Dict, Optional, Tuple, Union
+from typing import Any, Dict, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -37,3 +37,13 @@ def carr_lengths(theta: ArrayLike) -> F64: ...
 def carr_angles(lengths: ArrayLike) -> F64: ...
 def zoh(a: ArrayLike, b: ArrayLike, d: ArrayLike, dt: float) -> Tuple[F64, F64, F64]: ...
 def run_default(seed: int = 1, mcap_path: Optional[Union[str, os.PathLike[str]]] = None) -> Dict[str, Any]: ...
+def run_grub(
+    controller: str = "mpc",
+    payload_kg: float = ...,
+    model_inertia: float = 0.1,
+    goals_deg: Optional[Sequence[float]] = None,
+    hold_s: float = 10.0,
+    seed: int = 1,
+    rls_initial_inertia: Optional[float] = None,
+    mcap_path: Optional[Union[str, os.PathLike[str]]] = None,
+) -> Dict[str, Any]: ...
