@@ -175,32 +175,48 @@ impl<const P: usize> Rls<P> {
     }
 }
 
-/// Paper A Section III: the Grub's rotational inertia `I` by RLS from
+/// Paper A Section III: the Grub's rotational inertia `I` by RLS on
 ///
 /// ```text
-/// I q̈ = K_γ⁺ p⁺ − K_γ⁻ p⁻ − K_d q̇ − K_p q + G(q) + τ_stop        (φ = q̈, y = right side)
+/// q̈ = (1/I) τ_known,   τ_known = K_γ⁺ p⁺ − K_γ⁻ p⁻ − K_d q̇ − K_p q + G(q) + τ_stop
 /// ```
 ///
-/// Assumed known: every term on the right, taken from the controller's
+/// with the known torque as the regressor and the measured acceleration as the output,
+/// estimating `1/I`. That way round, the noise of a twice-differenced encoder sits in
+/// the output, where least squares stays unbiased; as the regressor (`I q̈ = τ_known`)
+/// it would bias the estimate toward zero (errors in variables).
+///
+/// Assumed known: every term of `τ_known`, taken from the given
 /// [`softctl_plant::grub::Grub`] model (torque constants, stiffness, damping, the gravity
 /// torque `G(q)` of the model's masses, the end stop), and the measured state
 /// `[q̇, q, p⁺, p⁻]` plus an angular acceleration `q̈` supplied by the caller (e.g. a
-/// filtered second difference of the encoder). Only `I` is estimated: if the model's
+/// central second difference of the encoder). Only `I` is estimated: if the model's
 /// payload mass is wrong, so is its `G(q)`, and the estimate absorbs the difference.
+/// Samples whose `|τ_known|` is at most [`GrubInertiaEstimator::excitation_torque`]
+/// carry no information worth the noise and are skipped.
 #[derive(Clone, Debug, PartialEq)]
 pub struct GrubInertiaEstimator {
+    /// Estimates `1/I`.
     rls: Rls<1>,
+    /// Smallest `|τ_known|`, N·m, that updates the estimate (0: every sample).
+    pub excitation_torque: f64,
 }
 
 impl GrubInertiaEstimator {
-    /// Starts at `initial_inertia` (kg·m²).
+    /// Starts at `initial_inertia` (kg·m², > 0), updating on every sample.
     pub fn new(settings: RlsSettings, initial_inertia: f64) -> Result<Self, AdaptError> {
+        require(
+            initial_inertia.is_finite() && initial_inertia > 0.0,
+            "initial_inertia",
+            "finite and > 0",
+        )?;
         Ok(GrubInertiaEstimator {
-            rls: Rls::new(settings, SVector::from([initial_inertia]))?,
+            rls: Rls::new(settings, SVector::from([1.0 / initial_inertia]))?,
+            excitation_torque: 0.0,
         })
     }
 
-    /// The torque the model knows at state `x`, N·m (the regression's `y`).
+    /// The torque the model knows at state `x`, N·m (the regressor).
     pub fn known_torque(model: &softctl_plant::grub::Grub, x: &SVector<f64, 4>) -> f64 {
         let j = &model.params.joint;
         let (qd, q, pp, pm) = (x[0], x[1], x[2], x[3]);
@@ -210,29 +226,36 @@ impl GrubInertiaEstimator {
             + model.stop_torque(q, qd)
     }
 
-    /// One sample: state `x = [q̇, q, p⁺, p⁻]` and acceleration `qdd`.
+    /// One sample: state `x = [q̇, q, p⁺, p⁻]` and acceleration `qdd`. A sample below
+    /// the excitation threshold changes nothing and reports [`StepStatus::Ok`].
     pub fn update(
         &mut self,
         model: &softctl_plant::grub::Grub,
         x: &SVector<f64, 4>,
         qdd: f64,
     ) -> RlsOutput {
-        if !x.iter().all(|v| v.is_finite()) {
+        if !x.iter().all(|v| v.is_finite()) || !qdd.is_finite() {
             return RlsOutput {
                 error: 0.0,
                 status: StepStatus::HeldNonFinite,
             };
         }
-        self.rls
-            .update(&SVector::from([qdd]), Self::known_torque(model, x))
+        let tau = Self::known_torque(model, x);
+        if tau.abs() <= self.excitation_torque {
+            return RlsOutput {
+                error: 0.0,
+                status: StepStatus::Ok,
+            };
+        }
+        self.rls.update(&SVector::from([tau]), qdd)
     }
 
-    /// The inertia estimate, kg·m².
+    /// The inertia estimate `1 / (1/I)^`, kg·m².
     pub fn inertia(&self) -> f64 {
-        self.rls.estimate()[0]
+        1.0 / self.rls.estimate()[0]
     }
 
-    /// The underlying estimator.
+    /// The underlying estimator of `1/I`.
     pub fn rls(&self) -> &Rls<1> {
         &self.rls
     }

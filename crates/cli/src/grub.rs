@@ -23,11 +23,11 @@ use crate::reference::StepSequence;
 use crate::runner::{run, LoopTiming};
 use crate::setup::invalid;
 pub use crate::setup::SetupError;
-use nalgebra::{SMatrix, SVector, Vector1, Vector2, Vector3, Vector4};
+use nalgebra::{SMatrix, Vector1, Vector2, Vector3, Vector4};
 use softctl_adapt::mrac::{Mrac, MracSettings, OmegaPath};
 use softctl_adapt::pid::{AntiWindup, IsaGains, Pid, PidSettings};
 use softctl_adapt::regressor::{grub as grub_regressor, GRUB_PARAMS};
-use softctl_adapt::rls::{GrubInertiaEstimator, Rls, RlsSettings};
+use softctl_adapt::rls::{GrubInertiaEstimator, RlsSettings};
 use softctl_mpc::{GrubMpc, Limits, LinearModel, MpcSettings, Preview, Scaling, Weights};
 use softctl_plant::discretize::expm_and_integral;
 use softctl_plant::grub::{Grub, GrubParams, PAPER_PAYLOAD_KG};
@@ -390,63 +390,51 @@ impl MpcStack {
     }
 }
 
-/// Paper A's Section III: the Grub's inertia by recursive least squares, run on the
-/// sensors alone.
-///
-/// The regression is `q̈ = (1/I) τ_known`: `q̈` and `q̇` at the previous tick come from
-/// central differences of the last three angles, `τ_known` (chambers, stiffness,
-/// damping, gravity of the known tip mass: only `I` is unknown) from that tick's angle
-/// and pressures. Estimating `1/I` with the torque as the regressor, rather than `I`
-/// with `q̈` as the regressor (`softctl_adapt::rls::GrubInertiaEstimator`), keeps the
-/// twice-differenced encoder noise out of the regressor: noise in a regressor biases
-/// least squares toward zero (errors in variables), noise in the output does not.
-/// Smallest known torque that updates the inertia estimate, N·m (assumed: ten times
-/// the torque the pressure-sensor noise alone makes, 2 · 0.05 psi · 1.35 N·m/psi).
-const EXCITATION_TORQUE: f64 = 1.0;
-
+/// Paper A's Section III: the Grub's inertia by recursive least squares
+/// ([`GrubInertiaEstimator`]: `q̈ = (1/I) τ_known`), run on the sensors alone. `q̈`
+/// and `q̇` at the previous tick come from central differences of the last three
+/// angles, `τ_known` (chambers, stiffness, damping, gravity of the known tip mass: only
+/// `I` is unknown) from that tick's angle and pressures.
 struct InertiaEstimate {
     model: Grub,
-    rls: Rls<1>,
+    rls: GrubInertiaEstimator,
     h: f64,
     /// The last two measurements `[q, p⁺, p⁻]`, newest first.
     history: [Option<Vector3<f64>>; 2],
 }
 
+/// Smallest known torque that updates the inertia estimate, N·m (assumed: ten times
+/// the torque the pressure-sensor noise alone makes, 2 · 0.05 psi · 1.35 N·m/psi). Near
+/// rest τ_known and q̈ are both noise, and updating on them lets the forgetting factor
+/// drift the estimate.
+const EXCITATION_TORQUE: f64 = 1.0;
+
 impl InertiaEstimate {
     fn new(truth: &Grub, initial: f64, h: f64) -> Result<Self, SetupError> {
+        let mut rls = GrubInertiaEstimator::new(RlsSettings::default(), initial)
+            .map_err(SetupError::Baseline)?;
+        rls.excitation_torque = EXCITATION_TORQUE;
         Ok(InertiaEstimate {
             model: *truth,
-            rls: Rls::new(RlsSettings::default(), SVector::from([1.0 / initial]))
-                .map_err(SetupError::Baseline)?,
+            rls,
             h,
             history: [None, None],
         })
     }
 
-    fn inertia(&self) -> f64 {
-        1.0 / self.rls.estimate()[0]
-    }
-
     fn update(&mut self, y: &Vector3<f64>) -> f64 {
         if !y.iter().all(|v| v.is_finite()) {
-            return self.inertia();
+            return self.rls.inertia();
         }
         if let [Some(y1), Some(y2)] = self.history {
             let h = self.h;
             let qdd = (y[0] - 2.0 * y1[0] + y2[0]) / (h * h);
             let qd = (y[0] - y2[0]) / (2.0 * h);
-            let tau = GrubInertiaEstimator::known_torque(
-                &self.model,
-                &Vector4::new(qd, y1[0], y1[1], y1[2]),
-            );
-            // Excitation gate: near rest τ_known and q̈ are both noise, and updating on
-            // them lets the forgetting factor drift the estimate (assumed threshold).
-            if tau.abs() > EXCITATION_TORQUE {
-                self.rls.update(&SVector::from([tau]), qdd);
-            }
+            self.rls
+                .update(&self.model, &Vector4::new(qd, y1[0], y1[1], y1[2]), qdd);
         }
         self.history = [Some(*y), self.history[0]];
-        self.inertia()
+        self.rls.inertia()
     }
 }
 
