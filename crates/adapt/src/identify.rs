@@ -331,6 +331,18 @@ pub fn identify_dual<const N: usize>(
     lower: &Recording<2>,
     settings: &IdentifySettings,
 ) -> Result<DualFit, AdaptError> {
+    run_dual::<N>(upper, lower, settings, |swarm, recording| {
+        swarm.step(|p: &[f64; 3]| fitness(p, recording));
+    })
+}
+
+/// The two swarms of the dual setup, stepped together by `step` until done.
+fn run_dual<const N: usize>(
+    upper: &Recording<2>,
+    lower: &Recording<2>,
+    settings: &IdentifySettings,
+    mut step: impl FnMut(&mut Swarm<N, 3>, &Recording<2>),
+) -> Result<DualFit, AdaptError> {
     upper.validate()?;
     lower.validate()?;
     settings.validate()?;
@@ -341,8 +353,8 @@ pub fn identify_dual<const N: usize>(
     };
     let mut sl = Swarm::<N, 3>::new(lower_settings, settings.bounds)?;
     while !su.is_done() {
-        su.step(|p: &[f64; 3]| fitness(p, upper));
-        sl.step(|p: &[f64; 3]| fitness(p, lower));
+        step(&mut su, upper);
+        step(&mut sl, lower);
     }
     Ok(DualFit {
         upper: ModelFit::from(su.best()),
@@ -371,22 +383,8 @@ pub fn identify_dual_parallel<const N: usize>(
     lower: &Recording<2>,
     settings: &IdentifySettings,
 ) -> Result<DualFit, AdaptError> {
-    upper.validate()?;
-    lower.validate()?;
-    settings.validate()?;
-    let mut su = Swarm::<N, 3>::new(settings.pso, settings.bounds)?;
-    let lower_settings = PsoSettings {
-        seed: lower_seed(settings.pso.seed),
-        ..settings.pso
-    };
-    let mut sl = Swarm::<N, 3>::new(lower_settings, settings.bounds)?;
-    while !su.is_done() {
-        su.step_parallel(|p: &[f64; 3]| fitness(p, upper));
-        sl.step_parallel(|p: &[f64; 3]| fitness(p, lower));
-    }
-    Ok(DualFit {
-        upper: ModelFit::from(su.best()),
-        lower: ModelFit::from(sl.best()),
+    run_dual::<N>(upper, lower, settings, |swarm, recording| {
+        swarm.step_parallel(|p: &[f64; 3]| fitness(p, recording));
     })
 }
 
