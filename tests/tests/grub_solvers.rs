@@ -3,42 +3,24 @@
 //! of steps with box, rate and soft joint limits active, the two first moves agree to
 //! 1e-6 of the input range, and the embedded solver never leaves its limits.
 
-use nalgebra::{Matrix1x4, Vector1, Vector2, Vector4};
+use nalgebra::{Vector1, Vector2, Vector4};
 use softctl_mpc::clarabel_backend::ClarabelQp;
-use softctl_mpc::{GrubMpc, Limits, LinearModel, Mpc, MpcSettings, Preview, Scaling, Weights};
-use softctl_plant::discretize::expm_and_integral;
-use softctl_plant::grub::Grub;
+use softctl_mpc::{GrubMpc, Limits, Mpc, MpcSettings, Preview};
 use softctl_plant::units::{deg_to_rad, PA_PER_PSI};
 use softctl_plant::{simulate_hold, Plant};
+use softctl_tests::GrubProblem;
 
 #[test]
 fn embedded_and_clarabel_agree_along_a_closed_loop_run() {
-    let grub = Grub::default();
     let h = 0.05;
-    let form0 = grub.paper_form(&Vector4::zeros());
-    let (a_d, f) = expm_and_integral(&form0.a, h);
-    let model = LinearModel {
-        a: a_d,
-        b: f * form0.b,
-        c: Matrix1x4::new(0.0, 1.0, 0.0, 0.0),
-    };
-    let psi2 = PA_PER_PSI * PA_PER_PSI;
-    let weights = Weights::diagonal(
-        Vector1::new(500.0),
-        Vector2::repeat(1e-3 / psi2),
-        Vector2::repeat(0.1 / psi2),
-    );
-    let p_max = grub.params.joint.p_max;
+    let problem = GrubProblem::new(h, deg_to_rad(25.0));
+    let (grub, f) = (problem.grub, problem.drift_map);
+    let (model, weights, scaling) = (problem.model, problem.weights, problem.scaling);
     let limits = Limits {
-        u_min: Vector2::zeros(),
-        u_max: Vector2::repeat(p_max),
-        du_max: Vector2::repeat(3.0 * PA_PER_PSI),
-        y_min: Vector1::new(-deg_to_rad(25.0)),
-        y_max: Vector1::new(deg_to_rad(25.0)),
-        soft_linear: 1e4,
         soft_quadratic: 1e2,
+        ..problem.limits
     };
-    let scaling = Scaling::inputs(PA_PER_PSI);
+    let p_max = grub.params.joint.p_max;
     let settings = MpcSettings::default();
     let mut embedded = GrubMpc::new(&model, &weights, &limits, &scaling, &settings).unwrap();
     let mut reference: Mpc<4, 2, 1, 20, 41, 78, ClarabelQp<41, 78>> = Mpc::with_solver(

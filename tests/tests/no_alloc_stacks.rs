@@ -7,17 +7,16 @@
 // system allocator and counts, nothing more.
 #![allow(unsafe_code)]
 
-use nalgebra::{Matrix1x4, SMatrix, SVector, Vector1, Vector2, Vector4};
+use nalgebra::{SMatrix, SVector, Vector1, Vector2, Vector4};
 use softctl_adapt::mrac::{Mrac, MracSettings, OmegaPath};
 use softctl_adapt::pid::{Pid, PidSettings};
 use softctl_adapt::regressor::{grub as grub_regressor, king_louie as kl_regressor};
 use softctl_mpc::coupling_torque::CouplingTorqueMpc;
-use softctl_mpc::{GrubMpc, Limits, LinearModel, MpcSettings, Preview, Scaling, Weights};
-use softctl_plant::discretize::expm_and_integral;
-use softctl_plant::grub::Grub;
+use softctl_mpc::{GrubMpc, Limits, MpcSettings, Preview, Scaling, Weights};
 use softctl_plant::king_louie::{CouplingSplit, KingLouie, STATES};
 use softctl_plant::units::PA_PER_PSI;
 use softctl_plant::{rk4_step, Plant};
+use softctl_tests::GrubProblem;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
@@ -54,29 +53,11 @@ fn psi2() -> f64 {
 
 #[test]
 fn the_grub_mrac_mpc_step_never_allocates() {
-    let grub = Grub::default();
     let h = 0.05;
-    let form0 = grub.paper_form(&Vector4::zeros());
-    let (a_d, f) = expm_and_integral(&form0.a, h);
-    let model = LinearModel {
-        a: a_d,
-        b: f * form0.b,
-        c: Matrix1x4::new(0.0, 1.0, 0.0, 0.0),
-    };
-    let weights = Weights::diagonal(
-        Vector1::new(500.0),
-        Vector2::repeat(1e-3 / psi2()),
-        Vector2::repeat(0.1 / psi2()),
-    );
+    let problem = GrubProblem::new(h, 2.0);
+    let (grub, f) = (problem.grub, problem.drift_map);
+    let (model, weights, limits) = (problem.model, problem.weights, problem.limits);
     let p_max = grub.params.joint.p_max;
-    let limits = Limits {
-        u_min: Vector2::zeros(),
-        u_max: Vector2::repeat(p_max),
-        du_max: Vector2::repeat(3.0 * PA_PER_PSI),
-        y_min: Vector1::new(-2.0),
-        y_max: Vector1::new(2.0),
-        ..Limits::default()
-    };
     let mut mpc = GrubMpc::new(
         &model,
         &weights,
