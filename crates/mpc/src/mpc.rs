@@ -127,7 +127,7 @@ impl<
         scaling: &Scaling<NU, NY>,
         settings: &MpcSettings,
     ) -> Result<Self, MpcError> {
-        settings.validate(N)?;
+        // `with_solver` validates the settings.
         Self::with_solver(
             model,
             weights,
