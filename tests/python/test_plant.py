@@ -97,3 +97,52 @@ def test_bad_arguments_raise_clear_python_errors(call, exc, words):
     with pytest.raises(exc) as info:
         call()
     assert words in str(info.value)
+
+
+def test_run_takes_a_shipped_name_a_toml_string_or_a_dict(tmp_path):
+    names = [n for n, _ in softctl.scenarios()]
+    assert "grub/default" in names and "king_louie/pick_place_nominal" in names
+    short = ["duration_s=4.0", f"log.path={str(tmp_path / 'grub.mcap')!r}".replace("'", '"')]
+    by_name = softctl.run("grub/default", overrides=short)
+    assert by_name.robot == "grub" and by_name.controller == "Nominal MPC"
+    assert len(by_name.t) == 80
+    q = by_name.channels["/grub/state"]["q_rad"]
+    assert q.shape == by_name.t.shape
+    assert by_name.log.endswith("grub.mcap")
+    text = """
+robot = "grub"
+duration_s = 4.0
+[controller]
+kind = "mpc"
+[reference]
+kind = "steps"
+goals_deg = [0, 20]
+hold_s = 2.0
+"""
+    from_text = softctl.run(text, log=False)
+    from_dict = softctl.run(
+        {
+            "robot": "grub",
+            "duration_s": 4.0,
+            "controller": {"kind": "mpc"},
+            "reference": {"kind": "steps", "goals_deg": [0, 20], "hold_s": 2.0},
+        },
+        log=False,
+    )
+    np.testing.assert_array_equal(from_text.channels["/grub/input"]["p_plus_des_pa"],
+                                  from_dict.channels["/grub/input"]["p_plus_des_pa"])
+    assert from_text.metrics["steps"] == 2.0
+    assert 'robot = "grub"' in from_text.scenario
+    assert from_text.log is None
+
+
+def test_a_wrong_scenario_is_a_value_error_naming_the_key():
+    with pytest.raises(ValueError) as info:
+        softctl.run({"robot": "grub", "controller": {"kind": "mpc"},
+                     "reference": {"kind": "steps", "goals_deg": [0], "hold_s": -1.0}}, log=False)
+    assert "reference.hold_s" in str(info.value)
+    with pytest.raises(ValueError) as info:
+        softctl.run("grub/default", overrides=["plant.payload_kg=-1"], log=False)
+    assert "plant.payload" in str(info.value)
+    with pytest.raises(TypeError):
+        softctl.run(42)

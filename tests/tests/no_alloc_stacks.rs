@@ -1,22 +1,30 @@
-//! The whole control step of each stack — sensing, model form, adaptation, exact
-//! zero-order hold, MPC solve — composed from the `no_std` crates exactly as an
-//! embedded loop would, runs 10 000 times without one heap allocation (a counting
-//! global allocator), with the plant simulated alongside outside the counted region.
+//! The shipped controller stacks (`softctl_adapt::stacks`) — the very types the
+//! scenario runner, the Python wheel and a firmware step — run 10 000 control ticks
+//! each without one heap allocation (a counting global allocator), with the plant
+//! simulated alongside outside the counted region and a NaN from a sensor now and
+//! then, which must never reach an actuator.
 
 // A global allocator can only be written with `unsafe`: this file forwards to the
 // system allocator and counts, nothing more.
 #![allow(unsafe_code)]
 
-use nalgebra::{SMatrix, SVector, Vector1, Vector2, Vector4};
-use softctl_adapt::mrac::{Mrac, MracSettings, OmegaPath};
-use softctl_adapt::pid::{Pid, PidSettings};
-use softctl_adapt::regressor::{grub as grub_regressor, king_louie as kl_regressor};
-use softctl_mpc::coupling_torque::CouplingTorqueMpc;
-use softctl_mpc::{GrubMpc, Limits, MpcSettings, Preview, Scaling, Weights};
-use softctl_plant::king_louie::{CouplingSplit, KingLouie, STATES};
-use softctl_plant::units::PA_PER_PSI;
-use softctl_plant::{rk4_step, Plant};
-use softctl_tests::GrubProblem;
+use nalgebra::{SVector, Vector4};
+use softctl_adapt::mrac::OmegaPath;
+use softctl_adapt::reference::{Sine, Steps};
+use softctl_adapt::stacks::carr::{
+    scaled_lengths, CarrSettings, CarrStack, MuscleControl, OPERATING_VOLTAGE,
+};
+use softctl_adapt::stacks::grub::{
+    GrubMpcSettings, GrubMpcStack, GrubPidSettings, GrubPidStack, InertiaEstimateSettings,
+    BASE_PRESSURE,
+};
+use softctl_adapt::stacks::king_louie::{holding_input, CtMpcSettings, CtMpcStack};
+use softctl_adapt::{Controller, Reference, Telemetry as _};
+use softctl_plant::carr::{Carr, LengthScale, MUSCLES};
+use softctl_plant::grub::{Grub, GrubParams, PAPER_PAYLOAD_KG};
+use softctl_plant::king_louie::{KingLouie, JOINTS, STATES};
+use softctl_plant::pam_linear::PamLinear;
+use softctl_plant::{simulate_hold, Measured, Plant};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
@@ -47,143 +55,159 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-fn psi2() -> f64 {
-    PA_PER_PSI * PA_PER_PSI
-}
-
-#[test]
-fn the_grub_mrac_mpc_step_never_allocates() {
-    let h = 0.05;
-    let problem = GrubProblem::new(h, 2.0);
-    let (grub, f) = (problem.grub, problem.drift_map);
-    let (model, weights, limits) = (problem.model, problem.weights, problem.limits);
-    let p_max = grub.params.joint.p_max;
-    let mut mpc = GrubMpc::new(
-        &model,
-        &weights,
-        &limits,
-        &Scaling::inputs(PA_PER_PSI),
-        &MpcSettings::default(),
-    )
-    .unwrap();
-    let mut mrac: Mrac<6, 1> = Mrac::new(MracSettings {
-        dt: h,
-        alpha: Vector1::new(5.0),
-        gamma: SMatrix::repeat(1e-3),
-        path: OmegaPath::PredictionModel,
-        ..MracSettings::default()
-    })
-    .unwrap();
-    let mut pid = Pid::new(PidSettings {
-        dt: h,
-        output_min: -p_max,
-        output_max: p_max,
-        ..PidSettings::default()
-    })
-    .unwrap();
-    let mut x = Vector4::new(0.0, 0.0, 5.0 * PA_PER_PSI, 5.0 * PA_PER_PSI);
-    let mut u = Vector2::repeat(5.0 * PA_PER_PSI);
-    let mut q_last = 0.0;
-    let mut optimal = 0;
-    let before = allocations();
+/// Steps `controller` 10 000 times against `plant` from `x0`, counting the
+/// allocations of the control ticks alone; every 997th measurement is NaN. Returns
+/// the final state and the number of ticks whose solves were all optimal.
+fn drive<P, C, const NX: usize, const NU: usize, const NY: usize, const NR: usize>(
+    plant: &P,
+    mut x: SVector<f64, NX>,
+    controller: &mut C,
+    reference: &dyn Reference<NR>,
+    dt: f64,
+    substeps: usize,
+) -> (SVector<f64, NX>, usize)
+where
+    P: Plant<NX, NU> + Measured<NX, NY>,
+    C: Controller<NY, NU, NR>,
+{
+    let (mut counted, mut solved) = (0, 0);
     for k in 0..10_000 {
-        let goal = if (k / 100) % 2 == 0 { 0.3 } else { -0.2 };
-        // Sensing: angle and pressures; velocity by backward difference; a NaN now and then.
-        let q = if k % 997 == 0 { f64::NAN } else { x[1] };
-        let qd = if q.is_finite() { (q - q_last) / h } else { 0.0 };
-        if q.is_finite() {
-            q_last = q;
+        let t = k as f64 * dt;
+        let mut y = plant.measure(&x);
+        if k % 997 == 0 {
+            y[0] = f64::NAN;
         }
-        let xh = Vector4::new(qd, q, x[2], x[3]);
-        // Adaptation (Eq 8–11) on the paper's regressor, then the MPC with −Ω (Eq 7).
-        let form = grub.paper_form(&xh);
-        let out = mrac.step(
-            &Vector1::new(goal),
-            &Vector1::new(q),
-            &grub_regressor(&form, &xh),
-        );
-        let mut drift = form.d;
-        drift[0] += mrac.path().drift_offset(out.omega[0]);
-        let step = mpc.step(&xh, &u, Preview::Held(out.q_ref), Preview::Held(f * drift));
-        optimal += usize::from(step.info.status.is_optimal());
-        let _ = pid.step(goal, q);
-        u = step.u;
-        assert!(u.iter().all(|p| p.is_finite()));
-        // The plant, held over the sample.
-        for _ in 0..10 {
-            x = rk4_step(&grub, 0.0, &x, &grub.saturate(&u), h / 10.0);
-        }
+        let before = allocations();
+        let (u, status) = controller.step(t, &y, reference);
+        counted += allocations() - before;
+        solved += usize::from(status.solved());
+        assert!(u.iter().all(|v| v.is_finite()), "tick {k}: {u:?}");
+        x = simulate_hold(plant, t, &x, &plant.saturate(&u), dt, substeps);
     }
-    assert_eq!(allocations() - before, 0, "the control step allocated");
-    assert!(optimal > 9_900, "only {optimal} optimal steps");
+    assert_eq!(counted, 0, "the control ticks allocated");
+    (x, solved)
+}
+
+const GRUB_GOALS: [[f64; 1]; 4] = [[0.0], [0.3], [-0.2], [0.1]];
+
+fn loaded_grub() -> Grub {
+    Grub::new(GrubParams {
+        payload: PAPER_PAYLOAD_KG,
+        ..GrubParams::default()
+    })
 }
 
 #[test]
-fn the_king_louie_coupling_torque_step_never_allocates() {
+fn the_shipped_grub_mrac_mpc_stack_with_rls_never_allocates() {
+    let grub = loaded_grub();
+    let h = 0.05;
+    let mut stack = GrubMpcStack::new(&GrubMpcSettings {
+        mrac: Some(GrubMpcSettings::paper_mrac(h, OmegaPath::PredictionModel)),
+        inertia_estimate: Some(InertiaEstimateSettings {
+            model: grub,
+            initial: 0.01,
+        }),
+        ..GrubMpcSettings::default()
+    })
+    .unwrap();
+    let goals = Steps {
+        goals: &GRUB_GOALS,
+        hold: 5.0,
+    };
+    let x0 = Vector4::new(0.0, 0.0, BASE_PRESSURE, BASE_PRESSURE);
+    let (x, solved) = drive(&grub, x0, &mut stack, &goals, h, 50);
+    // Every tick but the NaN ones solves optimally, and the joint tracks its last goal.
+    assert!(solved >= 9_980, "only {solved} optimal ticks");
+    assert!((x[1] - 0.1).abs() < 0.05, "q = {}", x[1]);
+}
+
+#[test]
+fn the_shipped_grub_pid_stack_never_allocates() {
+    let grub = loaded_grub();
+    let mut stack = GrubPidStack::new(&GrubPidSettings::default()).unwrap();
+    let goals = Steps {
+        goals: &GRUB_GOALS,
+        hold: 20.0,
+    };
+    let x0 = Vector4::new(0.0, 0.0, BASE_PRESSURE, BASE_PRESSURE);
+    let (x, _) = drive(&grub, x0, &mut stack, &goals, 0.01, 10);
+    assert!((x[1] - 0.1).abs() < 0.05, "q = {}", x[1]);
+}
+
+#[test]
+fn the_shipped_king_louie_mrac_ct_mpc_stack_never_allocates() {
     let mut arm = KingLouie::default();
     arm.set_payload(1.0);
     let h = 0.01;
-    let mut x = SVector::<f64, STATES>::zeros();
-    for i in 0..4 {
-        x[8 + i] = 5.0 * PA_PER_PSI;
-        x[12 + i] = 5.0 * PA_PER_PSI;
+    let q0 = SVector::<f64, JOINTS>::zeros();
+    let u0 = holding_input(&arm, &q0);
+    let mut x0 = SVector::<f64, STATES>::zeros();
+    for i in 0..JOINTS {
+        x0[2 * JOINTS + i] = u0[i];
+        x0[3 * JOINTS + i] = u0[JOINTS + i];
     }
-    let weights = [Weights::diagonal(
-        Vector1::new(50.0),
-        Vector2::repeat(1e-3 / psi2()),
-        Vector2::repeat(100.0 / psi2()),
-    ); 3];
-    let p_max = 20.0 * PA_PER_PSI;
-    let limits = [Limits {
-        u_min: Vector2::zeros(),
-        u_max: Vector2::repeat(p_max),
-        du_max: Vector2::repeat(0.6 * PA_PER_PSI),
-        ..Limits::default()
-    }; 3];
-    let settings = MpcSettings {
-        control_horizon: Some(5),
-        ..MpcSettings::default()
-    };
-    let form0 = arm.coupling_form(&x, CouplingSplit::QuasiStatic);
-    let mut ct: CouplingTorqueMpc<3, 30, 10, 8> = CouplingTorqueMpc::new(
-        [1, 2, 3],
-        h,
-        &form0,
-        &x,
-        &weights,
-        &limits,
-        &Scaling::inputs(PA_PER_PSI),
-        &settings,
+    let mut stack = CtMpcStack::new(
+        &CtMpcSettings {
+            mrac: Some(CtMpcSettings::paper_mrac(h, OmegaPath::Input, false)),
+            ..CtMpcSettings::default()
+        },
+        &x0,
+        &u0,
     )
     .unwrap();
-    let mut mrac: Mrac<10, 3> = Mrac::new(MracSettings {
-        dt: h,
-        gamma: SMatrix::repeat(3e-5),
-        ..MracSettings::default()
-    })
-    .unwrap();
-    let mut u = SVector::<f64, 8>::repeat(5.0 * PA_PER_PSI);
-    let goals = SVector::<f64, 3>::new(0.3, -0.2, 0.1);
-    let before = allocations();
-    for _ in 0..10_000 {
-        let q = SVector::<f64, 3>::new(x[5], x[6], x[7]);
-        let omega = mrac
-            .step(&goals, &q, &kl_regressor(&arm.paper_form(&x), &x))
-            .omega;
-        let form = arm.coupling_form(&x, CouplingSplit::QuasiStatic);
-        let setpoints = [0, 1, 2].map(|l| Preview::Held(Vector1::new(goals[l])));
-        // −Ω in the q̈ row (Eq 7), held over one sample: −Ω h on q̇, −Ω h²/2 on q.
-        let offsets =
-            [0, 1, 2].map(|l| Vector4::new(-omega[l] * h, -omega[l] * h * h / 2.0, 0.0, 0.0));
-        let step = ct.step(&form, &x, &u, &setpoints, &offsets);
-        u = step.u;
-        assert!(u.iter().all(|p| p.is_finite()));
-        // The distal joints' fastest modes are ≈1e3 1/s: RK4 at 1 ms.
-        for _ in 0..10 {
-            x = rk4_step(&arm, 0.0, &x, &arm.saturate(&u), h / 10.0);
-        }
+    let goals = Vector::new(0.3, -0.2, 0.1);
+    let (x, solved) = drive(&arm, x0, &mut stack, &goals, h, 10);
+    assert!(solved >= 9_980, "only {solved} optimal ticks");
+    // The arm reached its goals (the stack is live, not idling).
+    for (l, g) in goals.iter().enumerate() {
+        assert!((x[JOINTS + 1 + l] - g).abs() < 0.05, "link {}: {x}", l + 2);
     }
-    assert_eq!(allocations() - before, 0, "the control step allocated");
-    // The arm moved toward its goals (the stack is live, not idling).
-    assert!((x[5] - 0.3).abs() < 0.2, "q2 = {}", x[5]);
+}
+
+type Vector = nalgebra::Vector3<f64>;
+
+fn carr_stack(
+    control: MuscleControl,
+    ilc: Option<[(&'static mut [f64], &'static mut [f64]); MUSCLES]>,
+) -> (Carr, SVector<f64, 8>, CarrStack<&'static mut [f64]>) {
+    let carr = Carr::default();
+    let x0 = carr.equilibrium(&[OPERATING_VOLTAGE; MUSCLES]).unwrap();
+    let scale = LengthScale::default();
+    let settings = CarrSettings {
+        carr,
+        scale,
+        dt: 0.05,
+        length_op: scaled_lengths(&carr, &scale, &carr.measure(&x0)),
+        control,
+    };
+    (carr, x0, CarrStack::new(&settings, ilc).unwrap())
+}
+
+#[test]
+fn the_shipped_carr_mpc_and_ilc_stacks_never_allocate() {
+    // Paper B's X-axis experiment, 500 s: 25 wavelengths.
+    let reference = Sine::new([0.2, 0.0], [0.05, 0.0]);
+    let model = PamLinear::from_array([100.0, 13.8, 235.3]);
+    let (carr, x0, mut mpc) = carr_stack(
+        MuscleControl::Mpc {
+            models: [model; MUSCLES],
+            q: 1.0,
+            r: 20.0,
+        },
+        None,
+    );
+    let (x, solved) = drive(&carr, x0, &mut mpc, &reference, 0.05, 50);
+    assert!(solved >= 9_980, "only {solved} optimal ticks");
+    assert!(x.iter().all(|v| v.is_finite()));
+    // ILC on buffers a firmware would keep in a static (here leaked, once).
+    let n = 400;
+    let buffers = core::array::from_fn(|_| {
+        (
+            &mut Vec::leak(vec![OPERATING_VOLTAGE; n])[..],
+            &mut Vec::leak(vec![0.0; n])[..],
+        )
+    });
+    let (carr, x0, mut ilc) = carr_stack(MuscleControl::Ilc { gain: 0.2 }, Some(buffers));
+    let (x, _) = drive(&carr, x0, &mut ilc, &reference, 0.05, 50);
+    assert!(x.iter().all(|v| v.is_finite()));
 }

@@ -24,8 +24,9 @@
 //! robustness to unmodelled high-frequency dynamics.
 //!
 //! # Storage
-//! The input and error buffers are either fixed arrays (`Ilc<[f64; N]>`, [`Ilc::new`]) or
-//! caller-provided slices (`Ilc<&mut [f64]>`, [`Ilc::from_slices`]); no heap.
+//! The input and error buffers are either fixed arrays (`Ilc<[f64; N]>`, [`Ilc::new`]),
+//! caller-provided slices (`Ilc<&mut [f64]>`, [`Ilc::from_slices`]; no heap), or any
+//! other buffer the caller owns ([`Ilc::with_buffers`]).
 
 use crate::error::{require, AdaptError, StepStatus};
 
@@ -138,7 +139,9 @@ impl<'a> Ilc<&'a mut [f64]> {
 }
 
 impl<S: AsRef<[f64]> + AsMut<[f64]>> Ilc<S> {
-    fn with_buffers(u: S, e: S, settings: IlcSettings) -> Result<Self, AdaptError> {
+    /// An ILC over any owned or borrowed buffers of equal length (one wavelength);
+    /// `u` holds `u₀`.
+    pub fn with_buffers(u: S, e: S, settings: IlcSettings) -> Result<Self, AdaptError> {
         settings.validate()?;
         let n = u.as_ref().len();
         if n == 0 {
@@ -193,6 +196,18 @@ impl<S: AsRef<[f64]> + AsMut<[f64]>> Ilc<S> {
     /// RMS error of the last completed iteration.
     pub fn last_iteration_rms(&self) -> Option<f64> {
         self.last_rms
+    }
+
+    /// Starts learning again from the constant input `u0`: the first iteration, the
+    /// first sample, the error forgotten.
+    pub fn restart(&mut self, u0: f64) {
+        self.u.as_mut().fill(u0);
+        self.e.as_mut().fill(0.0);
+        self.t = 0;
+        self.iteration = 0;
+        self.last_e = 0.0;
+        self.sum_sq = 0.0;
+        self.last_rms = None;
     }
 
     /// One sample: records `e(t) = setpoint − measurement`, returns `u_j(t)`; after the

@@ -1,13 +1,22 @@
-//! The softctl scenario runner: closed-loop simulation of the plants under the
-//! controllers, the papers' metrics, and reference trajectories. The `softctl`
-//! binary is a thin command-line layer over this library.
+//! The softctl scenario runner: scenario files, one closed loop for every robot, sinks
+//! (MCAP written while the run goes, memory), the papers' metrics and paper B's
+//! identification. The `softctl` binary is a thin command-line layer over this
+//! library; the Python wheel calls the same functions.
+//!
+//! ```text
+//! scenarios/*.toml ─► scenario::ScenarioFile (serde, errors with file/line/key)
+//!     ─► robots::{grub, king_louie, carr}::prepare (plant, controller stack, reference)
+//!     ─► engine::run (plant RK4, controller tick, events) ─► engine::Sink (MCAP, memory)
+//!     ─► robots::*::metrics (from what the sink saw)
+//! ```
 
-pub mod carr;
-pub mod estimate;
-pub mod grub;
-pub mod king_louie;
+pub mod engine;
+pub mod identification;
 pub mod log;
 pub mod metrics;
-pub mod reference;
-pub mod runner;
-pub mod setup;
+pub mod robots;
+pub mod scenario;
+pub mod shipped;
+
+pub use robots::{check, run, Metrics, RunError, RunOptions, RunOutput};
+pub use scenario::{Override, Scenario, ScenarioError, ScenarioFile};

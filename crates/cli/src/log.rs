@@ -84,6 +84,7 @@ impl McapLog {
         let file = File::create(&path).map_err(io)?;
         let writer = mcap::WriteOptions::new()
             .profile("")
+            .library(format!("softctl {}", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))
             .map_err(|source| LogError::Mcap {
                 path: path.clone(),
@@ -181,6 +182,12 @@ impl McapLog {
             .writer
             .write_to_known_channel(&header, self.buffer.as_bytes());
         result.map_err(|e| self.mcap_err(e))
+    }
+
+    /// Closes the current chunk and writes it out, so that the file up to here survives
+    /// the process being killed.
+    pub fn flush(&mut self) -> Result<(), LogError> {
+        self.writer.flush().map_err(|e| self.mcap_err(e))
     }
 
     /// Writes the summary and closes the file.

@@ -1,12 +1,22 @@
 //! The `softctl` binary: a thin command-line layer over `softctl_cli`.
+//!
+//! Exit codes: 0 success, 2 a wrong scenario or argument (the message names the file,
+//! the line and the key), 1 a failure while running (a log that cannot be written).
 
-use anyhow::Result;
 use clap::{Parser, Subcommand};
-use softctl_cli::grub::{run_grub, GrubControl, GrubSetup};
+use softctl_cli::robots::{run_with_progress, RunError, RunOptions, RunOutput};
+use softctl_cli::scenario::{Override, RobotKind, ScenarioFile};
+use softctl_cli::shipped;
 use softctl_plant::units::rad_to_deg;
+use std::io::{IsTerminal, Write};
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
 
-/// Control of pneumatic soft robots: closed-loop simulation of the Grub, King Louie
-/// and the CARR ankle robot.
+/// Control of pneumatic soft robots: closed-loop scenarios of the Grub, King Louie and
+/// the CARR ankle robot, logged to MCAP.
 #[derive(Parser)]
 #[command(name = "softctl", version, about)]
 struct Cli {
@@ -16,77 +26,45 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// The built-in default run: the Grub (3 lb tip mass) tracking steps.
+    /// Runs scenario files (several in parallel over the cores); with none, the
+    /// built-in default (the Grub with 3 lb under nominal MPC).
     Run {
-        /// Seed of the sensor noise.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Where to write the MCAP log.
-        #[arg(long, default_value = "runs/default.mcap")]
-        out: std::path::PathBuf,
-    },
-    /// One Grub run with a chosen controller, payload and model inertia.
-    Grub {
-        /// The controller.
-        #[arg(long, value_enum, default_value_t = Controller::Mpc)]
-        controller: Controller,
-        /// Tip payload of the simulated Grub, lb.
-        #[arg(long, default_value_t = 3.0, allow_negative_numbers = true)]
-        payload_lb: f64,
-        /// Inertia of the controller's model, kg·m² (paper A: 0.1; Fig. 3: 0.01, 1).
-        #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
-        model_inertia: f64,
-        /// Seed of the sensor noise.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// MRAC adaptation gain Γ (all parameters).
-        #[arg(long, allow_negative_numbers = true)]
-        gamma: Option<f64>,
-        /// MRAC leakage σ (all parameters).
-        #[arg(long, allow_negative_numbers = true)]
-        sigma: Option<f64>,
-        /// MRAC reference-model rate α, 1/s.
-        #[arg(long, allow_negative_numbers = true)]
-        alpha: Option<f64>,
-        /// Also run paper A's RLS inertia estimate, starting from this guess, kg·m².
-        #[arg(long, allow_negative_numbers = true)]
-        rls: Option<f64>,
-        /// Where to write the MCAP log.
-        #[arg(long, default_value = "runs/grub.mcap")]
-        out: std::path::PathBuf,
-    },
-    /// Paper A's Table I on the simulated Grub: nominal MPC vs MRAC/MPC with 3 lb.
-    Table1 {
-        /// Seed of the sensor noise.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-    },
-    /// Paper B's Table 4 on the simulated CARR: PID, ILC, MPC single and dual over the
-    /// five experiments of Table 3, next to the paper's values.
-    Table4 {
-        /// Where the MPCs' Eq 8 models come from.
-        #[arg(long, value_enum, default_value_t = Models::Identified)]
-        models: Models,
-        /// Also run the paper's PID gains read literally and ILC with a retuned gain.
+        /// Scenario files, or names of shipped scenarios (`softctl scenarios`).
+        files: Vec<PathBuf>,
+        /// Folder for the logs (`DIR/<name>.mcap`).
+        #[arg(short = 'o', long = "out-dir")]
+        out_dir: Option<PathBuf>,
+        /// The log of a single run.
+        #[arg(long, conflicts_with = "out_dir")]
+        out: Option<PathBuf>,
+        /// Sets a scenario key: `--set controller.mrac.gamma=1e-3` (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Seed of the sensor noise (the same as `--set seed=N`).
         #[arg(long)]
-        extra: bool,
+        seed: Option<u64>,
+        /// Print each run's metrics and log path as one JSON object per line.
+        #[arg(long)]
+        json: bool,
+        /// Write no log.
+        #[arg(long)]
+        no_log: bool,
+        /// Parallel runs (default: the number of cores).
+        #[arg(long)]
+        jobs: Option<usize>,
     },
-    /// One King Louie run: links 2–4 under Coupling-Torque MPC tracking steps.
-    KingLouie {
-        /// The controller.
-        #[arg(long, value_enum, default_value_t = ArmController::Nominal)]
-        controller: ArmController,
-        /// Payload in the gripper, lb (unknown to the controller).
-        #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
-        payload_lb: f64,
-        /// Seed of the sensor noise.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Where to write the MCAP log.
-        #[arg(long, default_value = "runs/king_louie.mcap")]
-        out: std::path::PathBuf,
+    /// Checks scenario files without running them.
+    Check {
+        /// Scenario files, or names of shipped scenarios.
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        /// Sets a scenario key (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
     },
-    /// Print the King Louie arm as URDF (for Foxglove, RViz and other tools).
+    /// Lists the shipped scenarios, one line each.
+    Scenarios,
+    /// Prints the King Louie arm as URDF (for Foxglove, RViz and other tools).
     Urdf {
         /// Payload in the gripper, lb (0–3 in paper A).
         #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
@@ -94,248 +72,400 @@ enum Command {
     },
 }
 
-/// Controllers of the Grub.
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
-enum Controller {
-    /// ISA PID on the chamber pressure difference.
-    Pid,
-    /// Nominal MPC.
-    Mpc,
-    /// MRAC/MPC, Ω in the prediction model (paper A Eq 7).
-    MracMpc,
-    /// MRAC with Ω subtracted from the MPC's input (Lavretsky, paper A Eq 12).
-    MracInput,
-}
-
-impl From<Controller> for GrubControl {
-    fn from(c: Controller) -> Self {
-        use softctl_adapt::mrac::OmegaPath;
-        match c {
-            Controller::Pid => GrubControl::Pid,
-            Controller::Mpc => GrubControl::Mpc,
-            Controller::MracMpc => GrubControl::MracMpc(OmegaPath::PredictionModel),
-            Controller::MracInput => GrubControl::MracMpc(OmegaPath::Input),
+/// `println!` that ends the process quietly when stdout is closed (`softctl scenarios |
+/// head`): a closed pipe is the reader's choice, not an error to panic on.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        let mut out = std::io::stdout().lock();
+        if let Err(e) = writeln!(out, $($arg)*) {
+            std::process::exit(if e.kind() == std::io::ErrorKind::BrokenPipe { 0 } else { 1 });
         }
+    }};
+}
+
+/// An error and its exit code.
+struct Failure(u8, String);
+
+impl From<RunError> for Failure {
+    fn from(e: RunError) -> Self {
+        Failure(e.exit_code(), e.to_string())
     }
 }
 
-/// Sources of paper B's muscle models.
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
-enum Models {
-    /// Identified by PSO on the simulated CARR (paper B's method).
-    Identified,
-    /// Table 2's values, identified on the hardware.
-    Table2,
-}
-
-/// Controllers of King Louie.
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
-enum ArmController {
-    /// Paper A's Coupling-Torque MPC (Eq 6), no payload in its model.
-    PaperNominal,
-    /// Coupling-Torque MPC with an offset-free acceleration-bias estimate.
-    Nominal,
-    /// MRAC/MPC, Ω in the prediction model (Eq 7) with the Eq 14 regressor.
-    MracMpc,
-}
-
-fn print_grub(r: &softctl_cli::grub::GrubRun, path: &std::path::Path) {
-    let psi = softctl_plant::units::PA_PER_PSI;
-    println!(
-        "{:>8} {:>10} {:>10} {:>10} {:>10}",
-        "t_s", "goal_deg", "q_deg", "p+_psi", "p-_psi"
-    );
-    for k in (0..r.t.len()).step_by(20) {
-        println!(
-            "{:>8.1} {:>10.2} {:>10.2} {:>10.2} {:>10.2}",
-            r.t[k],
-            rad_to_deg(r.q_goal[k]),
-            rad_to_deg(r.q[k]),
-            r.u[k][0] / psi,
-            r.u[k][1] / psi
-        );
-    }
-    let m = r.metrics;
-    println!(
-        "steps {}: RMS error {:.2} deg, q_goal error {:.2} deg, 95% rise time {:.2} s, solver failures {}",
-        m.steps,
-        rad_to_deg(m.rms),
-        rad_to_deg(m.goal_error),
-        m.rise_time,
-        r.solver_failures
-    );
-    if let Some(last) = r.inertia_estimate.last().filter(|e| e.is_finite()) {
-        let settle = r
-            .inertia_settling_time(0.05)
-            .map_or("never".to_string(), |s| {
-                format!("{s:.2} s after the first step")
-            });
-        println!(
-            "RLS inertia: {last:.4} kg·m² at the end (truth {:.4}); within ±5 % from {settle}",
-            r.true_inertia
-        );
-    }
-    println!(
-        "log: {} (open in Foxglove, or read with the mcap Python package)",
-        path.display()
-    );
-}
-
-/// Creates the log file (and its folders) before a run, so that a path that cannot be
-/// written fails at once instead of after the simulation.
-fn prepare_log(path: &std::path::Path) -> Result<()> {
-    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    }
-    std::fs::File::create(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    Ok(())
-}
-
-fn main() -> std::process::ExitCode {
-    match real_main() {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("softctl: error: {e}");
-            std::process::ExitCode::FAILURE
-        }
-    }
-}
-
-fn real_main() -> Result<()> {
+fn main() -> ExitCode {
     let cli = Cli::parse();
-    let default = Command::Run {
-        seed: 1,
-        out: "runs/default.mcap".into(),
-    };
-    match cli.command.unwrap_or(default) {
-        Command::Run { seed, out } => {
-            prepare_log(&out)?;
-            let r = run_grub(&GrubSetup {
-                seed,
-                control: GrubControl::Mpc,
-                ..GrubSetup::default()
-            })?;
-            let path = r.write_mcap(&out)?;
-            println!(
-                "Grub, 3 lb tip mass, {} (model I = 0.1 kg·m²)",
-                r.controller
-            );
-            print_grub(&r, &path);
+    let command = cli.command.unwrap_or(Command::Run {
+        files: Vec::new(),
+        out_dir: None,
+        out: None,
+        set: Vec::new(),
+        seed: None,
+        json: false,
+        no_log: false,
+        jobs: None,
+    });
+    match real_main(command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(Failure(code, message)) => {
+            eprintln!("softctl: error: {message}");
+            ExitCode::from(code)
         }
-        Command::Grub {
-            controller,
-            payload_lb,
-            model_inertia,
-            seed,
-            gamma,
-            sigma,
-            alpha,
-            rls,
+    }
+}
+
+fn overrides(set: &[String], seed: Option<u64>) -> Result<Vec<Override>, Failure> {
+    let mut out: Vec<Override> = set
+        .iter()
+        .map(|s| s.parse().map_err(|e| Failure(2, format!("--set {e}"))))
+        .collect::<Result<_, _>>()?;
+    if let Some(seed) = seed {
+        out.push(Override {
+            key: "seed".into(),
+            value: toml::Value::Integer(seed as i64),
+        });
+    }
+    Ok(out)
+}
+
+fn load(files: &[PathBuf], sets: &[Override]) -> Result<Vec<ScenarioFile>, Failure> {
+    if files.is_empty() {
+        return Ok(vec![
+            ScenarioFile::load(shipped::DEFAULT, sets).map_err(|e| Failure(2, e.to_string()))?
+        ]);
+    }
+    files
+        .iter()
+        .map(|f| ScenarioFile::load(f, sets).map_err(|e| Failure(2, e.to_string())))
+        .collect()
+}
+
+fn real_main(command: Command) -> Result<(), Failure> {
+    match command {
+        Command::Run {
+            files,
+            out_dir,
             out,
+            set,
+            seed,
+            json,
+            no_log,
+            jobs,
         } => {
-            prepare_log(&out)?;
-            let base = GrubSetup::for_control(controller.into());
-            let r = run_grub(&GrubSetup {
-                seed,
-                payload_kg: payload_lb * softctl_plant::units::KG_PER_LB,
-                model_inertia,
-                mrac_gamma: gamma.unwrap_or(base.mrac_gamma),
-                mrac_sigma: sigma.unwrap_or(base.mrac_sigma),
-                mrac_alpha: alpha.unwrap_or(base.mrac_alpha),
-                rls_initial_inertia: rls,
-                ..base
-            })?;
-            let path = r.write_mcap(&out)?;
-            println!(
-                "Grub, {payload_lb} lb tip mass, {} (model I = {model_inertia} kg·m²)",
-                r.controller
+            let default = files.is_empty();
+            let sets = overrides(&set, seed)?;
+            let mut scenarios = load(&files, &sets)?;
+            if let Some(out) = out {
+                if scenarios.len() > 1 {
+                    return Err(Failure(
+                        2,
+                        "--out names one log; use -o DIR for several runs".into(),
+                    ));
+                }
+                scenarios[0].scenario.log.path = Some(out);
+            }
+            // Check every scenario before running any, and that each log can be written.
+            for s in &scenarios {
+                softctl_cli::check(s)?;
+            }
+            let options = RunOptions { out_dir, no_log };
+            for s in &scenarios {
+                if let Some(p) = softctl_cli::robots::log_path_of(s, &options) {
+                    prepare_log(&p)?;
+                }
+            }
+            let jobs = jobs
+                .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+                .clamp(1, scenarios.len().max(1));
+            let results = run_all(
+                &scenarios,
+                &options,
+                jobs,
+                !json && std::io::stderr().is_terminal(),
             );
-            print_grub(&r, &path);
+            let mut first_error = None;
+            for (s, r) in scenarios.iter().zip(results) {
+                match r {
+                    Ok(out) if json => say!("{}", json_line(&out)),
+                    Ok(out) => print_run(&out, default),
+                    Err(e) => {
+                        eprintln!("softctl: error: {}: {e}", s.name());
+                        first_error.get_or_insert(Failure::from(e));
+                    }
+                }
+            }
+            match first_error {
+                Some(Failure(code, _)) => Err(Failure(code, "some runs failed (see above)".into())),
+                None => Ok(()),
+            }
         }
-        Command::Table1 { seed } => {
-            println!("Paper A Table I on the simulated Grub (3 lb), seed {seed}; paper's hardware values in brackets");
-            println!(
-                "{:<26} {:>18} {:>20} {:>18}",
-                "controller", "RMS error deg", "q_goal error deg", "95% rise s"
-            );
-            let paper = [(17.22, 2.94, 6.29), (15.90, 2.10, 5.97)];
-            let controls = [
-                GrubControl::Mpc,
-                GrubControl::MracMpc(softctl_adapt::mrac::OmegaPath::PredictionModel),
-            ];
-            for (control, (p_rms, p_goal, p_rise)) in controls.into_iter().zip(paper) {
-                let r = run_grub(&GrubSetup {
-                    seed,
-                    control,
-                    ..GrubSetup::default()
-                })?;
-                let m = r.metrics;
-                println!(
-                    "{:<26} {:>8.2} [{:>6.2}] {:>10.2} [{:>6.2}] {:>8.2} [{:>6.2}]",
-                    r.controller,
-                    rad_to_deg(m.rms),
-                    p_rms,
-                    rad_to_deg(m.goal_error),
-                    p_goal,
-                    m.rise_time,
-                    p_rise
+        Command::Check { files, set } => {
+            let sets = overrides(&set, None)?;
+            for s in load(&files, &sets)? {
+                softctl_cli::check(&s)?;
+                say!(
+                    "{}: ok ({}, {})",
+                    s.file_name(),
+                    s.scenario.robot.name(),
+                    s.scenario.controller.kind.name()
                 );
             }
+            Ok(())
         }
-        Command::Table4 { models, extra } => {
-            use softctl_cli::carr::{table4, CarrControl, ModelSource, Table4Options};
-            let mut options = Table4Options {
-                models: match models {
-                    Models::Identified => ModelSource::Identified,
-                    Models::Table2 => ModelSource::Table2,
-                },
-                ..Table4Options::default()
-            };
-            if extra {
-                options
-                    .controllers
-                    .extend([CarrControl::PidPaperGains, CarrControl::IlcRetuned]);
+        Command::Scenarios => {
+            for (path, text) in shipped::SHIPPED {
+                say!(
+                    "{:<44} {}",
+                    path.trim_end_matches(".toml"),
+                    shipped::summary(text)
+                );
             }
-            println!("{}", table4(&options)?.markdown());
-        }
-        Command::KingLouie {
-            controller,
-            payload_lb,
-            seed,
-            out,
-        } => {
-            use softctl_cli::king_louie::{run_king_louie, KingLouieControl, KingLouieSetup};
-            prepare_log(&out)?;
-            let base = match controller {
-                ArmController::PaperNominal => KingLouieSetup::paper_nominal(),
-                ArmController::Nominal => KingLouieSetup::default(),
-                ArmController::MracMpc => KingLouieSetup {
-                    control: KingLouieControl::MracMpc(
-                        softctl_adapt::mrac::OmegaPath::PredictionModel,
-                    ),
-                    ..KingLouieSetup::paper_nominal()
-                },
-            };
-            let r = run_king_louie(&KingLouieSetup {
-                payload_kg: payload_lb * softctl_plant::units::KG_PER_LB,
-                seed,
-                ..base
-            })?;
-            let path = r.write_mcap(&out)?;
-            println!("King Louie, {payload_lb} lb payload, links 2, 3, 4");
-            println!("{}", r.summary());
-            println!("log: {}", path.display());
+            Ok(())
         }
         Command::Urdf { payload_lb } => {
-            if !payload_lb.is_finite() || payload_lb < 0.0 {
-                anyhow::bail!("--payload-lb must be a finite mass ≥ 0, got {payload_lb}");
+            let max_lb = softctl_cli::robots::MAX_PAYLOAD_KG / softctl_plant::units::KG_PER_LB;
+            if !(payload_lb.is_finite() && (0.0..=max_lb).contains(&payload_lb)) {
+                return Err(Failure(
+                    2,
+                    format!("--payload-lb must be a mass in 0–{max_lb:.0} lb, got {payload_lb}"),
+                ));
             }
             let mut arm = softctl_plant::king_louie::KingLouie::default();
             arm.set_payload(payload_lb * softctl_plant::units::KG_PER_LB);
             let mut text = String::new();
-            arm.write_urdf(&mut text)?;
-            print!("{text}");
+            arm.write_urdf(&mut text)
+                .map_err(|e| Failure(1, format!("URDF: {e}")))?;
+            let mut out = std::io::stdout().lock();
+            if let Err(e) = out.write_all(text.as_bytes()) {
+                if e.kind() != std::io::ErrorKind::BrokenPipe {
+                    return Err(Failure(1, format!("stdout: {e}")));
+                }
+            }
+            Ok(())
         }
     }
+}
+
+/// Creates the log's folder and checks the file can be created, so that a path that
+/// cannot be written fails at once instead of after the simulation. An existing file
+/// is left as it is.
+fn prepare_log(path: &std::path::Path) -> Result<(), Failure> {
+    let fail = |e: std::io::Error| Failure(1, format!("{}: {e}", path.display()));
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(fail)?;
+    }
+    if path.is_dir() {
+        return Err(Failure(1, format!("{}: is a folder", path.display())));
+    }
+    std::fs::OpenOptions::new()
+        .append(true)
+        .create(true)
+        .open(path)
+        .map_err(fail)?;
     Ok(())
+}
+
+/// Runs every scenario on `jobs` threads; results in the scenarios' order. On a
+/// terminal, runs longer than a second show one progress line.
+fn run_all(
+    scenarios: &[ScenarioFile],
+    options: &RunOptions,
+    jobs: usize,
+    show_progress: bool,
+) -> Vec<Result<RunOutput, RunError>> {
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let fractions = Mutex::new(vec![0.0f64; scenarios.len()]);
+    let results: Mutex<Vec<Option<Result<RunOutput, RunError>>>> =
+        Mutex::new((0..scenarios.len()).map(|_| None).collect());
+    let start = Instant::now();
+    let last_print = Mutex::new(Instant::now());
+    let print = |force: bool| {
+        if !show_progress || start.elapsed() < Duration::from_secs(1) {
+            return;
+        }
+        let Ok(mut last) = last_print.lock() else {
+            return;
+        };
+        if !force && last.elapsed() < Duration::from_millis(200) {
+            return;
+        }
+        *last = Instant::now();
+        let f = fractions
+            .lock()
+            .map(|f| f.iter().sum::<f64>())
+            .unwrap_or(0.0);
+        let n = scenarios.len();
+        let pct = 100.0 * f / n as f64;
+        let bar_len = 30;
+        let filled = ((pct / 100.0) * bar_len as f64).round() as usize;
+        eprint!(
+            "\r[{}{}] {pct:5.1} %  {}/{n} runs done ",
+            "#".repeat(filled.min(bar_len)),
+            " ".repeat(bar_len - filled.min(bar_len)),
+            done.load(Ordering::Relaxed)
+        );
+        let _ = std::io::stderr().flush();
+    };
+    std::thread::scope(|scope| {
+        for _ in 0..jobs {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                if i >= scenarios.len() {
+                    break;
+                }
+                let mut progress = |f: f64| {
+                    if let Ok(mut v) = fractions.lock() {
+                        v[i] = f;
+                    }
+                    print(false);
+                };
+                let r = run_with_progress(&scenarios[i], options, 0, &mut progress);
+                done.fetch_add(1, Ordering::Relaxed);
+                if let Ok(mut all) = results.lock() {
+                    all[i] = Some(r);
+                }
+            });
+        }
+    });
+    if show_progress && start.elapsed() >= Duration::from_secs(1) {
+        print(true);
+        eprintln!();
+    }
+    results
+        .into_inner()
+        .unwrap_or_default()
+        .into_iter()
+        .map(|r| r.unwrap_or_else(|| Err(RunError::Runtime("the run did not finish".into()))))
+        .collect()
+}
+
+fn json_number(v: f64) -> serde_json::Value {
+    serde_json::Number::from_f64(v).map_or(serde_json::Value::Null, serde_json::Value::Number)
+}
+
+fn json_line(out: &RunOutput) -> String {
+    let metrics: serde_json::Map<String, serde_json::Value> = out
+        .metrics
+        .0
+        .iter()
+        .map(|(k, v)| (k.clone(), json_number(*v)))
+        .collect();
+    serde_json::json!({
+        "name": out.name,
+        "robot": out.robot.name(),
+        "controller": out.controller,
+        "ticks": out.memory.len(),
+        "metrics": metrics,
+        "log": out.log.as_ref().map(|p| p.display().to_string()),
+    })
+    .to_string()
+}
+
+fn deg(out: &RunOutput, key: &str) -> f64 {
+    rad_to_deg(out.metrics.get(key).unwrap_or(f64::NAN))
+}
+
+fn print_run(out: &RunOutput, with_trajectory: bool) {
+    let m = |k: &str| out.metrics.get(k).unwrap_or(f64::NAN);
+    match out.robot {
+        RobotKind::Grub => {
+            say!("{}: Grub, {}", out.name, out.controller);
+            if with_trajectory {
+                print_grub_trajectory(out);
+            }
+            say!(
+                "  steps {}: RMS error {:.2} deg, q_goal error {:.2} deg, 95% rise time {:.2} s, solver failures {}",
+                m("steps"),
+                deg(out, "rms_error_rad"),
+                deg(out, "goal_error_rad"),
+                m("rise_time_s"),
+                m("solver_failures")
+            );
+            if let Some(est) = out.metrics.get("inertia_estimate_kg_m2") {
+                let settle = m("inertia_settling_s");
+                let settle = if settle.is_finite() {
+                    format!("{settle:.2} s after the first step")
+                } else {
+                    "never".to_string()
+                };
+                say!(
+                    "  RLS inertia: {est:.4} kg·m² at the end (truth {:.4}); within ±5 % from {settle}",
+                    m("inertia_truth_kg_m2")
+                );
+            }
+        }
+        RobotKind::KingLouie => {
+            say!(
+                "{}: King Louie, {}, links 2, 3, 4",
+                out.name,
+                out.controller
+            );
+            say!(
+                "  RMS {:.2} {:.2} {:.2} deg, q_goal error {:.2} {:.2} {:.2} deg, 95% rise {:.2} {:.2} {:.2} s, solver failures {}",
+                deg(out, "link2.rms_error_rad"),
+                deg(out, "link3.rms_error_rad"),
+                deg(out, "link4.rms_error_rad"),
+                deg(out, "link2.goal_error_rad"),
+                deg(out, "link3.goal_error_rad"),
+                deg(out, "link4.goal_error_rad"),
+                m("link2.rise_time_s"),
+                m("link3.rise_time_s"),
+                m("link4.rise_time_s"),
+                m("joint_solver_failures")
+            );
+        }
+        RobotKind::Carr => {
+            let os = |v: f64| {
+                if v.is_finite() {
+                    format!("{v:.1}")
+                } else {
+                    "N/A".into()
+                }
+            };
+            say!("{}: CARR, {}", out.name, out.controller);
+            say!(
+                "  RMSE {:.4} {:.4} rad, peak {:.4} {:.4} rad, overshoot {} {} %, solver failures {}",
+                m("rmse_x_rad"),
+                m("rmse_y_rad"),
+                m("peak_x_rad"),
+                m("peak_y_rad"),
+                os(m("overshoot_x_pct")),
+                os(m("overshoot_y_pct")),
+                m("solver_failures")
+            );
+        }
+    }
+    if let Some(p) = &out.log {
+        say!(
+            "  log: {} (open in Foxglove, or read with the mcap Python package)",
+            p.display()
+        );
+    }
+}
+
+fn print_grub_trajectory(out: &RunOutput) {
+    use softctl_cli::engine::{INPUT, REFERENCE, STATE};
+    let psi = softctl_plant::units::PA_PER_PSI;
+    let col = |topic, f| out.memory.column(topic, f).unwrap_or_default();
+    let (goal, q) = (col(REFERENCE, "q_goal_rad"), col(STATE, "q_rad"));
+    let (pp, pm) = (col(INPUT, "p_plus_des_pa"), col(INPUT, "p_minus_des_pa"));
+    say!(
+        "{:>8} {:>10} {:>10} {:>10} {:>10}",
+        "t_s",
+        "goal_deg",
+        "q_deg",
+        "p+_psi",
+        "p-_psi"
+    );
+    let every = (1.0 / out.dt_control).round().max(1.0) as usize;
+    for k in (0..out.memory.len()).step_by(every) {
+        say!(
+            "{:>8.1} {:>10.2} {:>10.2} {:>10.2} {:>10.2}",
+            out.memory.t()[k],
+            rad_to_deg(goal[k]),
+            rad_to_deg(q[k]),
+            pp[k] / psi,
+            pm[k] / psi
+        );
+    }
 }

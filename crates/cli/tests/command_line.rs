@@ -1,6 +1,8 @@
-//! The `softctl` binary as a user meets it: bad input exits non-zero with a message
-//! naming what is wrong and never a panic; good input does its job.
+//! The `softctl` binary as a user meets it: a wrong scenario exits 2 with one message
+//! naming the file, the line and the key, never a panic; a runtime failure exits 1;
+//! good input does its job.
 
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn softctl(args: &[&str]) -> (i32, String, String) {
@@ -15,43 +17,237 @@ fn softctl(args: &[&str]) -> (i32, String, String) {
     )
 }
 
-#[test]
-fn bad_values_name_their_field_and_exit_one_without_a_panic() {
-    for (args, words) in [
-        (vec!["grub", "--model-inertia", "-1"], "model_inertia"),
-        (vec!["grub", "--payload-lb", "nan"], "payload_kg"),
-        (
-            vec!["grub", "--controller", "mrac-mpc", "--gamma", "-1"],
-            "mrac_gamma",
-        ),
-        (vec!["urdf", "--payload-lb", "-2"], "--payload-lb"),
-        (vec!["king-louie", "--payload-lb", "-2"], "payload_kg"),
-    ] {
-        let (code, _, err) = softctl(&args);
-        assert_eq!(code, 1, "{args:?}: {err}");
-        assert!(err.contains(words), "{args:?}: {err}");
-        assert!(!err.contains("panicked"), "{args:?}: {err}");
-    }
+/// A fresh folder for one test.
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("softctl-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+const GOOD: &str = r#"robot = "grub"
+seed = 3
+
+[plant]
+payload_kg = 1.0
+
+[controller]
+kind = "mpc"
+
+[controller.mpc]
+horizon = 20
+
+[reference]
+kind = "steps"
+goals_deg = [0, 10]
+hold_s = 2.0
+"#;
+
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.display().to_string()
 }
 
 #[test]
-fn an_unwritable_log_path_is_named() {
-    let (code, _, err) = softctl(&["grub", "--out", "/proc/softctl-no-such-dir/run.mcap"]);
+fn every_bad_input_exits_two_naming_the_file_the_line_and_the_key() {
+    let dir = scratch("corpus");
+    // (what is wrong, the file's text, words the message must hold, line)
+    let cases: Vec<(&str, String, &str, Option<usize>)> = vec![
+        (
+            "malformed TOML",
+            GOOD.replace("seed = 3", "seed = = 3"),
+            "",
+            Some(2),
+        ),
+        (
+            "unknown key",
+            GOOD.replace("hold_s = 2.0", "hold_s = 2.0\nholdd = 1"),
+            "reference.holdd",
+            Some(17),
+        ),
+        (
+            "wrong type",
+            GOOD.replace("seed = 3", "seed = \"three\""),
+            "seed",
+            Some(2),
+        ),
+        (
+            "negative mass",
+            GOOD.replace("payload_kg = 1.0", "payload_kg = -1.0"),
+            "plant.payload_kg",
+            Some(5),
+        ),
+        (
+            "zero time step",
+            GOOD.replace("seed = 3", "seed = 3\n[rates]\ncontrol_dt_s = 0.0"),
+            "rates.control_dt_s",
+            Some(4),
+        ),
+        (
+            "horizon of 0",
+            GOOD.replace("horizon = 20", "horizon = 0"),
+            "controller.mpc.horizon",
+            Some(11),
+        ),
+        (
+            "event after the end",
+            GOOD.replace(
+                "seed = 3",
+                "seed = 3\n[[events]]\nt_s = 99.0\npayload_kg = 0.0",
+            ),
+            "events[0].t_s",
+            Some(4),
+        ),
+        (
+            "controller that does not fit the robot",
+            GOOD.replace("kind = \"mpc\"", "kind = \"mpc-dual\""),
+            "controller.kind",
+            Some(8),
+        ),
+        (
+            "missing section",
+            GOOD.replace("[reference]", "[nothing]"),
+            "",
+            None,
+        ),
+        (
+            "goals outside the joint range",
+            GOOD.replace("[0, 10]", "[0, 500]"),
+            "reference.goals_deg[1]",
+            Some(15),
+        ),
+    ];
+    for (what, text, key, line) in cases {
+        let path = write(&dir, "bad.toml", &text);
+        for command in ["run", "check"] {
+            let (code, out, err) =
+                softctl(&[command, &path, "--no-log"][..if command == "run" { 3 } else { 2 }]);
+            assert_eq!(code, 2, "{what} ({command}): {err}{out}");
+            assert!(!err.contains("panicked"), "{what}: {err}");
+            assert_eq!(err.lines().count(), 1, "{what}: one message: {err}");
+            let at = match line {
+                Some(l) => format!("{path}:{l}:"),
+                None => format!("{path}:"),
+            };
+            assert!(
+                err.contains(&at),
+                "{what} ({command}): expected {at} in {err}"
+            );
+            assert!(
+                err.contains(key),
+                "{what} ({command}): expected {key} in {err}"
+            );
+        }
+    }
+    // A missing file is named.
+    let (code, _, err) = softctl(&["run", "/nonexistent/softctl.toml"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("/nonexistent/softctl.toml"), "{err}");
+    // A --set that breaks a key is reported as set on the command line.
+    let good = write(&dir, "good.toml", GOOD);
+    let (code, _, err) = softctl(&["check", &good, "--set", "plant.payload_kg=-3"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("plant.payload_kg") && err.contains("command line"),
+        "{err}"
+    );
+    let (code, _, err) = softctl(&["check", &good, "--set", "novalue"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("key.path=value"), "{err}");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_good_scenario_runs_and_reports_its_metrics_as_json() {
+    let dir = scratch("good");
+    let good = write(&dir, "good.toml", GOOD);
+    let light = write(
+        &dir,
+        "light.toml",
+        &GOOD.replace("payload_kg = 1.0", "payload_kg = 0.2"),
+    );
+    let (code, out, err) = softctl(&[
+        "run",
+        &good,
+        &light,
+        "-o",
+        &dir.display().to_string(),
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let lines: Vec<serde_json::Value> = out
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 2);
+    assert_eq!(lines[0]["name"], "good");
+    assert_eq!(lines[1]["name"], "light");
+    // 4 s at 20 Hz; two steps; the log is where -o says.
+    assert_eq!(lines[0]["ticks"], 80);
+    assert_eq!(lines[0]["metrics"]["steps"], 2.0);
+    assert!(lines[0]["metrics"]["goal_error_rad"].as_f64().unwrap() < 0.02);
+    let log = lines[0]["log"].as_str().unwrap();
+    assert_eq!(Path::new(log), dir.join("good.mcap"));
+    let state = softctl_cli::log::read_topic(log, "/grub/state").unwrap();
+    assert_eq!(state.len(), 80);
+    assert_eq!(state[40].1["payload_kg"], 1.0);
+    // The same seed gives the same numbers; another seed other noise.
+    let (_, again, _) = softctl(&["run", &good, "--no-log", "--json"]);
+    let again: serde_json::Value = serde_json::from_str(again.trim()).unwrap();
+    assert_eq!(again["metrics"], lines[0]["metrics"]);
+    let (_, other, _) = softctl(&["run", &good, "--no-log", "--json", "--seed", "4"]);
+    let other: serde_json::Value = serde_json::from_str(other.trim()).unwrap();
+    assert_ne!(
+        other["metrics"]["rms_error_rad"],
+        lines[0]["metrics"]["rms_error_rad"]
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn an_unwritable_log_path_is_named_and_exits_one() {
+    let (code, _, err) = softctl(&[
+        "run",
+        "grub/default",
+        "--out",
+        "/proc/softctl-no-such-dir/run.mcap",
+    ]);
     assert_eq!(code, 1, "{err}");
     assert!(err.contains("/proc/softctl-no-such-dir/run.mcap"), "{err}");
 }
 
 #[test]
+fn shipped_scenarios_are_listed_and_checked_by_name() {
+    let (code, out, err) = softctl(&["scenarios"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.lines().any(|l| l.starts_with("grub/default ")), "{out}");
+    assert!(
+        out.lines()
+            .any(|l| l.starts_with("king_louie/pick_place_nominal ")),
+        "{out}"
+    );
+    let (code, out, err) = softctl(&["check", "grub/default", "carr/x_axis_mpc_single"]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(out.lines().count(), 2, "{out}");
+}
+
+#[test]
 fn unknown_arguments_are_usage_errors() {
-    let (code, _, err) = softctl(&["grub", "--no-such-flag"]);
+    let (code, _, err) = softctl(&["run", "--no-such-flag"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("--no-such-flag"));
 }
 
 #[test]
-fn urdf_prints_the_arm() {
+fn urdf_prints_the_arm_and_rejects_a_bad_payload() {
     let (code, out, err) = softctl(&["urdf", "--payload-lb", "3"]);
     assert_eq!(code, 0, "{err}");
     assert!(out.starts_with("<?xml"));
     assert_eq!(out.matches("type=\"revolute\"").count(), 4);
+    for bad in ["-2", "nan", "1e308"] {
+        let (code, _, err) = softctl(&["urdf", "--payload-lb", bad]);
+        assert_eq!(code, 2, "{bad}: {err}");
+        assert!(err.contains("--payload-lb"), "{err}");
+    }
 }

@@ -27,7 +27,7 @@ use crate::mpc::{Mpc, Preview};
 use crate::problem::{Limits, LinearModel, Scaling, Weights};
 use crate::settings::MpcSettings;
 use nalgebra::{SMatrix, SVector};
-use softctl_plant::{zoh, ContinuousAffine};
+use softctl_plant::{zoh, ContinuousAffine, DiscreteAffine};
 
 /// Joints of the arm model (`softctl_plant::king_louie::JOINTS`).
 pub const ARM_JOINTS: usize = 4;
@@ -127,7 +127,10 @@ impl<const NJ: usize, const N: usize, const NZ: usize, const NM: usize>
         }
         let mut err = None;
         let mpcs: [Option<Mpc<4, 2, 1, N, NZ, NM>>; NJ] = core::array::from_fn(|k| {
-            let model = Self::discrete(arm, x, joints[k], dt).0;
+            let model = LinearModel::from_discrete(
+                &Self::joint_discrete(arm, x, joints[k], dt),
+                joint_output(),
+            );
             match Mpc::new(&model, &weights[k], &limits[k], scaling, settings) {
                 Ok(m) => Some(m),
                 Err(e) => {
@@ -146,14 +149,20 @@ impl<const NJ: usize, const N: usize, const NZ: usize, const NM: usize>
         })
     }
 
-    fn discrete(
+    /// Joint `joint`'s exact zero-order hold at sample `dt` from the arm model `arm` at
+    /// state `x` (Eq 6's per-joint model, its coupling drift held).
+    pub fn joint_discrete(
         arm: &ContinuousAffine<ARM_STATES, ARM_INPUTS>,
         x: &SVector<f64, ARM_STATES>,
         joint: usize,
         dt: f64,
-    ) -> (LinearModel<4, 2, 1>, SVector<f64, 4>) {
-        let dis = zoh(&joint_model(arm, x, joint), dt);
-        (LinearModel::from_discrete(&dis, joint_output()), dis.d)
+    ) -> DiscreteAffine<4, 2> {
+        zoh(&joint_model(arm, x, joint), dt)
+    }
+
+    /// The sample time the joints are discretised with, s.
+    pub fn dt(&self) -> f64 {
+        self.dt
     }
 
     /// One control step from the arm model `arm` at the measured state `x`.
@@ -172,11 +181,29 @@ impl<const NJ: usize, const N: usize, const NZ: usize, const NM: usize>
         setpoints: &[Preview<'_, SVector<f64, 1>, N>; NJ],
         offsets: &[SVector<f64, 4>; NJ],
     ) -> CoupledStep<NJ> {
+        let models: [DiscreteAffine<4, 2>; NJ] =
+            core::array::from_fn(|k| Self::joint_discrete(arm, x, self.joints[k], self.dt));
+        self.step_discrete(&models, x, u_prev, setpoints, offsets)
+    }
+
+    /// [`Self::step`] with each joint's discrete model already computed (by
+    /// [`Self::joint_discrete`] at this controller's [`Self::dt`]), so that a stack
+    /// that also needs the joint's zero-order hold, e.g. for a one-step prediction,
+    /// computes it once per tick.
+    pub fn step_discrete(
+        &mut self,
+        models: &[DiscreteAffine<4, 2>; NJ],
+        x: &SVector<f64, ARM_STATES>,
+        u_prev: &SVector<f64, ARM_INPUTS>,
+        setpoints: &[Preview<'_, SVector<f64, 1>, N>; NJ],
+        offsets: &[SVector<f64, 4>; NJ],
+    ) -> CoupledStep<NJ> {
         let mut u = *u_prev;
         let mut info = [SolveInfo::default(); NJ];
         for k in 0..NJ {
             let j = self.joints[k];
-            let (model, d) = Self::discrete(arm, x, j, self.dt);
+            let model = LinearModel::from_discrete(&models[k], joint_output());
+            let d = models[k].d;
             let mpc = &mut self.mpcs[k];
             let ui = joint_inputs(j);
             let xi = SVector::<f64, 4>::from_fn(|r, _| x[joint_states(j)[r]]);

@@ -163,6 +163,20 @@ pub enum CouplingSplit {
     QuasiStatic,
 }
 
+/// The arm's rigid-body terms at one state (see [`KingLouie::terms`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ArmTerms {
+    /// Mass matrix `M(q)`.
+    pub m: SMatrix<f64, JOINTS, JOINTS>,
+    /// `M(q)⁻¹` (the identity if `M` is not positive definite, which a physical chain
+    /// never is).
+    pub minv: SMatrix<f64, JOINTS, JOINTS>,
+    /// Coriolis matrix `C(q, q̇)` from Christoffel symbols.
+    pub c: SMatrix<f64, JOINTS, JOINTS>,
+    /// Gravity torque `g(q)`.
+    pub g: SVector<f64, JOINTS>,
+}
+
 /// Splits a state into `(q̇, q, p⁺, p⁻)`.
 pub fn split_state(x: &SVector<f64, STATES>) -> [SVector<f64, JOINTS>; 4] {
     let block = |k: usize| SVector::<f64, JOINTS>::from_fn(|i, _| x[k * JOINTS + i]);
@@ -262,6 +276,13 @@ impl KingLouie {
         x: &SVector<f64, STATES>,
         split: CouplingSplit,
     ) -> ContinuousAffine<STATES, INPUTS> {
+        self.coupling_form_with(&self.terms(x), x, split)
+    }
+
+    /// The rigid-body terms `M`, `M⁻¹`, `C` and `g` at `x`: one evaluation that every
+    /// block of a control tick shares (the coupling split, the MRAC regressor's paper
+    /// form, Eq 12's inertia).
+    pub fn terms(&self, x: &SVector<f64, STATES>) -> ArmTerms {
         let [qd, q, _, _] = split_state(x);
         let chain = &self.loaded;
         let m = chain.mass_matrix(&q);
@@ -269,8 +290,23 @@ impl KingLouie {
             .cholesky()
             .map(|c| c.inverse())
             .unwrap_or_else(SMatrix::identity);
-        let c = chain.coriolis_matrix(&q, &qd);
-        let g = chain.gravity(&q);
+        ArmTerms {
+            m,
+            minv,
+            c: chain.coriolis_matrix(&q, &qd),
+            g: chain.gravity(&q),
+        }
+    }
+
+    /// [`Self::coupling_form`] from terms already evaluated at `x` by [`Self::terms`].
+    pub fn coupling_form_with(
+        &self,
+        terms: &ArmTerms,
+        x: &SVector<f64, STATES>,
+        split: CouplingSplit,
+    ) -> ContinuousAffine<STATES, INPUTS> {
+        let [qd, _, _, _] = split_state(x);
+        let ArmTerms { m, minv, c, g } = *terms;
         let n = JOINTS;
         let diag = |f: &dyn Fn(&AntagonisticJoint) -> f64| {
             SMatrix::<f64, JOINTS, JOINTS>::from_fn(|i, k| {

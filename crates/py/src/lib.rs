@@ -333,36 +333,167 @@ fn zoh<'py>(
     }
 }
 
-/// A Grub run as a dict of numpy arrays and metrics.
+/// A run's memory as `{topic: {field: array}}`.
+fn channels_to_py<'py>(
+    py: Python<'py>,
+    memory: &softctl_cli::engine::Memory,
+) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    let d = pyo3::types::PyDict::new(py);
+    for (i, topic) in memory.topics().iter().enumerate() {
+        let fields = pyo3::types::PyDict::new(py);
+        for (name, _) in &topic.fields {
+            let col = memory.column(i, name).unwrap_or_default();
+            fields.set_item(name, PyArray1::from_vec(py, col))?;
+        }
+        d.set_item(&topic.name, fields)?;
+    }
+    Ok(d)
+}
+
+/// The error of a run as the Python exception a caller expects: a wrong scenario is a
+/// `ValueError`, a log that cannot be written an `OSError`.
+fn run_error(e: softctl_cli::RunError) -> PyErr {
+    match e {
+        softctl_cli::RunError::Scenario(e) => PyValueError::new_err(e.to_string()),
+        other => pyo3::exceptions::PyOSError::new_err(other.to_string()),
+    }
+}
+
+/// Runs a scenario (a `ScenarioFile`) with or without a log, the GIL released.
+fn run_file(
+    py: Python<'_>,
+    file: &softctl_cli::ScenarioFile,
+    log: bool,
+) -> PyResult<softctl_cli::RunOutput> {
+    let options = softctl_cli::RunOptions {
+        no_log: !log,
+        ..Default::default()
+    };
+    py.detach(|| softctl_cli::run(file, &options))
+        .map_err(run_error)
+}
+
+/// A run as a dict: `name`, `robot`, `controller`, `t`, `channels` (`{topic: {field:
+/// array}}`), `metrics` (angles in rad), `log` (the MCAP path or None), `scenario`
+/// (the scenario as TOML text).
+fn run_to_py<'py>(
+    py: Python<'py>,
+    file: &softctl_cli::ScenarioFile,
+    out: &softctl_cli::RunOutput,
+) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    let d = pyo3::types::PyDict::new(py);
+    d.set_item("name", &out.name)?;
+    d.set_item("robot", out.robot.name())?;
+    d.set_item("controller", out.controller)?;
+    d.set_item("t", PyArray1::from_slice(py, out.memory.t()))?;
+    d.set_item("channels", channels_to_py(py, &out.memory)?)?;
+    let metrics = pyo3::types::PyDict::new(py);
+    for (k, v) in &out.metrics.0 {
+        metrics.set_item(k, *v)?;
+    }
+    d.set_item("metrics", metrics)?;
+    d.set_item("log", out.log.as_ref().map(|p| p.display().to_string()))?;
+    d.set_item("scenario", file.to_toml())?;
+    Ok(d)
+}
+
+/// Runs a scenario given as a path (a file, or a shipped scenario's name such as
+/// `"grub/default"`) or as TOML text, and returns it as a dict (see the package's
+/// `run`, which wraps it). `log=False` writes no MCAP file.
+#[pyfunction]
+#[pyo3(signature = (scenario, log = true, overrides = None))]
+fn run_scenario<'py>(
+    py: Python<'py>,
+    scenario: &str,
+    log: bool,
+    overrides: Option<Vec<String>>,
+) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    let sets: Vec<softctl_cli::Override> = overrides
+        .unwrap_or_default()
+        .iter()
+        .map(|s| {
+            s.parse()
+                .map_err(|e: String| PyValueError::new_err(format!("overrides: {e}")))
+        })
+        .collect::<PyResult<_>>()?;
+    let looks_like_toml = scenario.contains('\n') || scenario.contains('=');
+    let file = if looks_like_toml {
+        softctl_cli::ScenarioFile::parse(scenario, &sets)
+    } else {
+        softctl_cli::ScenarioFile::load(scenario, &sets)
+    }
+    .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let out = run_file(py, &file, log)?;
+    run_to_py(py, &file, &out)
+}
+
+/// The shipped scenarios as `[(name, summary)]`.
+#[pyfunction]
+fn scenarios() -> Vec<(String, String)> {
+    softctl_cli::shipped::SHIPPED
+        .iter()
+        .map(|(p, t)| {
+            (
+                p.trim_end_matches(".toml").to_string(),
+                softctl_cli::shipped::summary(t),
+            )
+        })
+        .collect()
+}
+
+/// A Grub run as the dict of numpy arrays and metrics `run_grub` returns.
 fn grub_run_to_py<'py>(
     py: Python<'py>,
-    r: &softctl_cli::grub::GrubRun,
-    mcap_path: Option<std::path::PathBuf>,
+    r: &softctl_cli::RunOutput,
 ) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
-    if let Some(path) = mcap_path {
-        r.write_mcap(&path)
-            .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("mcap_path: {e}")))?;
-    }
+    use softctl_cli::engine::{CONTROLLER, INPUT, REFERENCE, STATE};
+    let col = |topic: usize, f: &str| r.memory.column(topic, f).unwrap_or_default();
     let d = pyo3::types::PyDict::new(py);
     d.set_item("controller", r.controller)?;
-    d.set_item("t", PyArray1::from_slice(py, &r.t))?;
-    d.set_item("q_goal", PyArray1::from_slice(py, &r.q_goal))?;
-    d.set_item("q", PyArray1::from_slice(py, &r.q))?;
-    d.set_item("q_ref", PyArray1::from_slice(py, &r.q_ref))?;
-    d.set_item("omega", PyArray1::from_slice(py, &r.omega))?;
+    d.set_item("t", PyArray1::from_slice(py, r.memory.t()))?;
+    d.set_item(
+        "q_goal",
+        PyArray1::from_vec(py, col(REFERENCE, "q_goal_rad")),
+    )?;
+    d.set_item("q", PyArray1::from_vec(py, col(STATE, "q_rad")))?;
+    d.set_item(
+        "q_ref",
+        PyArray1::from_vec(py, col(CONTROLLER, "q_ref_rad")),
+    )?;
+    d.set_item(
+        "omega",
+        PyArray1::from_vec(py, col(CONTROLLER, "omega_rad_s2")),
+    )?;
     d.set_item(
         "inertia_estimate",
-        PyArray1::from_slice(py, &r.inertia_estimate),
+        PyArray1::from_vec(py, col(CONTROLLER, "inertia_estimate_kg_m2")),
     )?;
-    let x = Array2::from_shape_fn((r.x.len(), 4), |(k, j)| r.x[k][j]);
+    let n = r.memory.len();
+    let x = Array2::from_shape_fn((n, 4), |(k, j)| r.memory.row(STATE, k)[j]);
     d.set_item("x", x.into_pyarray(py))?;
-    let u = Array2::from_shape_fn((r.u.len(), 2), |(k, j)| r.u[k][j]);
+    let u = Array2::from_shape_fn((n, 2), |(k, j)| r.memory.row(INPUT, k)[j]);
     d.set_item("u", u.into_pyarray(py))?;
-    d.set_item("rms_deg", rad_to_deg(r.metrics.rms))?;
-    d.set_item("goal_error_deg", rad_to_deg(r.metrics.goal_error))?;
-    d.set_item("rise_time_s", r.metrics.rise_time)?;
-    d.set_item("solver_failures", r.solver_failures)?;
+    let m = |k: &str| r.metrics.get(k).unwrap_or(f64::NAN);
+    d.set_item("rms_deg", rad_to_deg(m("rms_error_rad")))?;
+    d.set_item("goal_error_deg", rad_to_deg(m("goal_error_rad")))?;
+    d.set_item("rise_time_s", m("rise_time_s"))?;
+    d.set_item("solver_failures", m("solver_failures") as usize)?;
     Ok(d)
+}
+
+/// The built-in default scenario with `seed`, logged to `mcap_path` if given.
+fn default_grub(
+    seed: u64,
+    mcap_path: Option<std::path::PathBuf>,
+) -> PyResult<softctl_cli::ScenarioFile> {
+    let text = softctl_cli::shipped::find(softctl_cli::shipped::DEFAULT)
+        .expect("the default scenario is shipped")
+        .1;
+    let mut file = softctl_cli::ScenarioFile::parse(text, &[])
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    file.scenario.seed = seed;
+    file.scenario.log.path = mcap_path;
+    Ok(file)
 }
 
 /// The built-in default closed-loop run (the Grub with 3 lb under nominal MPC); see
@@ -374,21 +505,18 @@ fn run_default<'py>(
     seed: u64,
     mcap_path: Option<std::path::PathBuf>,
 ) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
-    let setup = softctl_cli::grub::GrubSetup {
-        seed,
-        ..Default::default()
-    };
-    let r = py
-        .detach(|| softctl_cli::grub::run_grub(&setup))
-        .map_err(|e| PyValueError::new_err(e.to_string()))?;
-    grub_run_to_py(py, &r, mcap_path)
+    let log = mcap_path.is_some();
+    let file = default_grub(seed, mcap_path)?;
+    let r = run_file(py, &file, log)?;
+    grub_run_to_py(py, &r)
 }
 
 /// One closed-loop Grub run (paper A) with `controller` one of `"pid"`, `"mpc"`,
-/// `"mrac-mpc"` (Ω in the prediction model, Eq 7) or `"mrac-input"` (Eq 12). Returns a
-/// dict of numpy arrays `t`, `q_goal`, `q`, `q_ref` (rad), `x` (n × 4), `u` (n × 2, Pa),
-/// `omega`, `inertia_estimate` (NaN unless `rls_initial_inertia` is given), and the
-/// metrics `rms_deg`, `goal_error_deg`, `rise_time_s`, `solver_failures`.
+/// `"mrac-mpc"` (Ω in the prediction model, Eq 7) or `"mrac-input"` (Eq 12): the
+/// default scenario with these keys changed. Returns a dict of numpy arrays `t`,
+/// `q_goal`, `q`, `q_ref` (rad), `x` (n × 4), `u` (n × 2, Pa), `omega`,
+/// `inertia_estimate` (NaN unless `rls_initial_inertia` is given), and the metrics
+/// `rms_deg`, `goal_error_deg`, `rise_time_s`, `solver_failures`.
 #[pyfunction]
 #[pyo3(signature = (
     controller = "mpc",
@@ -411,33 +539,44 @@ fn run_grub<'py>(
     rls_initial_inertia: Option<f64>,
     mcap_path: Option<std::path::PathBuf>,
 ) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
-    use softctl_adapt::mrac::OmegaPath;
-    use softctl_cli::grub::{GrubControl, GrubSetup};
-    let control = match controller {
-        "pid" => GrubControl::Pid,
-        "mpc" => GrubControl::Mpc,
-        "mrac-mpc" => GrubControl::MracMpc(OmegaPath::PredictionModel),
-        "mrac-input" => GrubControl::MracMpc(OmegaPath::Input),
+    use softctl_cli::scenario::{ControllerKind, GoalRow, RlsSection};
+    let kind = match controller {
+        "pid" => ControllerKind::Pid,
+        "mpc" => ControllerKind::Mpc,
+        "mrac-mpc" => ControllerKind::MracMpc,
+        "mrac-input" => ControllerKind::MracInput,
         other => {
             return Err(PyValueError::new_err(format!(
                 "controller must be one of \"pid\", \"mpc\", \"mrac-mpc\", \"mrac-input\", got {other:?}"
             )))
         }
     };
-    let base = GrubSetup::for_control(control);
-    let setup = GrubSetup {
-        payload_kg,
-        model_inertia,
-        goals_deg: goals_deg.unwrap_or(base.goals_deg.clone()),
-        hold: hold_s,
-        seed,
-        rls_initial_inertia,
-        ..base
-    };
-    let r = py
-        .detach(|| softctl_cli::grub::run_grub(&setup))
-        .map_err(|e| PyValueError::new_err(e.to_string()))?;
-    grub_run_to_py(py, &r, mcap_path)
+    let link = softctl_plant::grub::GrubParams::default().link_inertia;
+    if !(model_inertia.is_finite() && model_inertia >= link) {
+        return Err(PyValueError::new_err(format!(
+            "model_inertia: must be at least the bare link's {link:.4} kg·m², got {model_inertia}"
+        )));
+    }
+    let log = mcap_path.is_some();
+    let mut file = default_grub(seed, mcap_path)?;
+    let s = &mut file.scenario;
+    s.controller.kind = kind;
+    if kind == ControllerKind::Pid {
+        s.controller.mpc = None;
+        s.rates.control_dt_s = None;
+    }
+    s.plant.payload_lb = None;
+    s.plant.payload_kg = Some(payload_kg);
+    s.model.inertia_kg_m2 = Some(model_inertia);
+    if let Some(g) = goals_deg {
+        s.reference.goals_deg = Some(g.into_iter().map(GoalRow::One).collect());
+    }
+    s.reference.hold_s = Some(hold_s);
+    s.controller.rls = rls_initial_inertia.map(|i| RlsSection {
+        initial_inertia_kg_m2: i,
+    });
+    let r = run_file(py, &file, log)?;
+    grub_run_to_py(py, &r)
 }
 
 /// The compiled core of the `softctl` package.
@@ -450,6 +589,8 @@ fn _softctl(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(zoh, m)?)?;
     m.add_function(wrap_pyfunction!(run_default, m)?)?;
     m.add_function(wrap_pyfunction!(run_grub, m)?)?;
+    m.add_function(wrap_pyfunction!(run_scenario, m)?)?;
+    m.add_function(wrap_pyfunction!(scenarios, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

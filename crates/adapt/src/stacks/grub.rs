@@ -1,0 +1,566 @@
+//! Paper A's Grub controllers: PID, nominal MPC and MRAC/MPC (Eq 7 or Eq 12), each
+//! optionally with the RLS inertia estimate of Section III alongside.
+//!
+//! One MPC tick, as `DESIGN.md` draws it:
+//!
+//! ```text
+//! sensors y = [q, p⁺, p⁻] ─► x̂ = [q̇ (filtered difference), q, p⁺, p⁻]
+//!   MRAC (Eq 8–11): q_goal ─► q_ref, q_err, θ, Ω        (MRAC/MPC only)
+//!   model (Eq 1): ẋ = A x + B u + M⁻¹G(q̂)  [− Ω in the q̈ row: Eq 7]
+//!   exact ZOH ─► MPC tracking q_ref (MRAC) or q_goal (nominal) over N = 20 steps
+//!   (box, rate, soft joint limits) ─► u
+//!   [u − Ω g: Eq 12, the input-side variant]
+//! ```
+//!
+//! The reference has one channel, the goal angle `q_goal` (rad).
+
+use crate::controller::{Controller, Reference, Telemetry};
+use crate::estimate::VelocityFilter;
+use crate::mrac::{Mrac, MracSettings, OmegaPath};
+use crate::pid::{AntiWindup, IsaGains, Pid, PidSettings};
+use crate::regressor::{grub as grub_regressor, GRUB_PARAMS};
+use crate::rls::{GrubInertiaEstimator, RlsSettings};
+use crate::AdaptError;
+use nalgebra::{SMatrix, SVector, Vector1, Vector2, Vector3, Vector4};
+use softctl_mpc::{GrubMpc, Limits, LinearModel, MpcError, MpcSettings, Preview, Scaling, Weights};
+use softctl_plant::discretize::expm_and_integral;
+use softctl_plant::grub::{Grub, GrubParams};
+use softctl_plant::units::PA_PER_PSI;
+
+/// Measurements `[q, p⁺, p⁻]`.
+pub const NY: usize = 3;
+/// Inputs `[p⁺_des, p⁻_des]`.
+pub const NU: usize = 2;
+/// Reference channels: `q_goal`.
+pub const NR: usize = 1;
+
+/// Mean chamber pressure of the PID's pressure difference and of the start, Pa
+/// (assumed: half the 0–20 psig range, so either chamber can take the whole difference).
+pub const BASE_PRESSURE: f64 = 10.0 * PA_PER_PSI;
+
+/// Why a Grub stack cannot be built.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
+pub enum StackError {
+    /// The MPC refused its problem.
+    Mpc(MpcError),
+    /// An adaptation, estimator or baseline refused its settings.
+    Adapt(AdaptError),
+}
+
+impl core::fmt::Display for StackError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            StackError::Mpc(e) => write!(f, "MPC: {e}"),
+            StackError::Adapt(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl core::error::Error for StackError {}
+
+impl From<MpcError> for StackError {
+    fn from(e: MpcError) -> Self {
+        StackError::Mpc(e)
+    }
+}
+
+impl From<AdaptError> for StackError {
+    fn from(e: AdaptError) -> Self {
+        StackError::Adapt(e)
+    }
+}
+
+/// What a Grub stack reports each tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GrubStatus {
+    /// MRAC's Ω, rad/s² (0 without MRAC).
+    pub omega: f64,
+    /// The reference the controller tracked (MRAC's q_ref, else q_goal), rad.
+    pub q_ref: f64,
+    /// QP iterations this tick (0 for PID).
+    pub iterations: u32,
+    /// Whether the solve ended optimal (always for PID).
+    pub optimal: bool,
+    /// RLS inertia estimate, kg·m² (NaN when the estimate is off).
+    pub inertia_estimate: f64,
+}
+
+impl Telemetry for GrubStatus {
+    const FIELDS: &'static [(&'static str, &'static str)] = &[
+        ("omega_rad_s2", "MRAC Ω, rad/s²"),
+        ("q_ref_rad", "reference the controller tracked, rad"),
+        ("solver_iterations", "QP iterations this tick"),
+        ("solver_optimal", "1 if the solve ended optimal, else 0"),
+        (
+            "inertia_estimate_kg_m2",
+            "RLS inertia estimate, kg·m² (null when off)",
+        ),
+    ];
+
+    fn values(&self, out: &mut [f64]) {
+        out[0] = self.omega;
+        out[1] = self.q_ref;
+        out[2] = self.iterations as f64;
+        out[3] = if self.optimal { 1.0 } else { 0.0 };
+        out[4] = self.inertia_estimate;
+    }
+
+    fn solved(&self) -> bool {
+        self.optimal
+    }
+}
+
+/// A Grub whose tip mass gives it inertia `inertia` (kg·m²), the other parameters
+/// default: the controller's model of paper A (I = 0.1 kg·m²; Fig. 3 also 0.01 and 1).
+pub fn model_with_inertia(inertia: f64) -> Grub {
+    let p = GrubParams::default();
+    let payload = (inertia - p.link_inertia) / (p.tip_distance * p.tip_distance);
+    Grub::new(GrubParams { payload, ..p })
+}
+
+/// Smallest known torque that updates the inertia estimate, N·m (assumed: ten times
+/// the torque the pressure-sensor noise alone makes, 2 · 0.05 psi · 1.35 N·m/psi). Near
+/// rest τ_known and q̈ are both noise, and updating on them lets the forgetting factor
+/// drift the estimate.
+pub const EXCITATION_TORQUE: f64 = 1.0;
+
+/// Paper A's Section III: the Grub's inertia by recursive least squares
+/// ([`GrubInertiaEstimator`]: `q̈ = (1/I) τ_known`), run on the sensors alone. `q̈`
+/// and `q̇` at the previous tick come from central differences of the last three
+/// angles, `τ_known` (chambers, stiffness, damping, gravity of the known tip mass: only
+/// `I` is unknown) from that tick's angle and pressures.
+#[derive(Clone, Debug)]
+pub struct InertiaEstimate {
+    model: Grub,
+    rls: GrubInertiaEstimator,
+    initial: GrubInertiaEstimator,
+    h: f64,
+    /// The last two measurements `[q, p⁺, p⁻]`, newest first.
+    history: [Option<Vector3<f64>>; 2],
+}
+
+impl InertiaEstimate {
+    /// The estimate on a Grub `model` (whose tip-mass torque is known) sampled every
+    /// `h` s, from the guess `initial` (kg·m²).
+    pub fn new(model: &Grub, initial: f64, h: f64) -> Result<Self, AdaptError> {
+        let mut rls = GrubInertiaEstimator::new(RlsSettings::default(), initial)?;
+        rls.excitation_torque = EXCITATION_TORQUE;
+        Ok(InertiaEstimate {
+            model: *model,
+            initial: rls.clone(),
+            rls,
+            h,
+            history: [None, None],
+        })
+    }
+
+    /// The estimate after measurement `y`, kg·m².
+    pub fn update(&mut self, y: &Vector3<f64>) -> f64 {
+        if !y.iter().all(|v| v.is_finite()) {
+            return self.rls.inertia();
+        }
+        if let [Some(y1), Some(y2)] = self.history {
+            let h = self.h;
+            let qdd = (y[0] - 2.0 * y1[0] + y2[0]) / (h * h);
+            let qd = (y[0] - y2[0]) / (2.0 * h);
+            self.rls
+                .update(&self.model, &Vector4::new(qd, y1[0], y1[1], y1[2]), qdd);
+        }
+        self.history = [Some(*y), self.history[0]];
+        self.rls.inertia()
+    }
+
+    /// Back to the initial guess.
+    pub fn reset(&mut self) {
+        self.rls = self.initial.clone();
+        self.history = [None, None];
+    }
+}
+
+/// Settings of the Grub's RLS inertia estimate.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct InertiaEstimateSettings {
+    /// The Grub whose known torques the regression uses (the truth's tip mass is known
+    /// to the estimate; only `I` is not).
+    pub model: Grub,
+    /// Initial guess, kg·m².
+    pub initial: f64,
+}
+
+fn estimate(
+    settings: &Option<InertiaEstimateSettings>,
+    h: f64,
+) -> Result<Option<InertiaEstimate>, AdaptError> {
+    match settings {
+        Some(s) => Ok(Some(InertiaEstimate::new(&s.model, s.initial, h)?)),
+        None => Ok(None),
+    }
+}
+
+/// Settings of [`GrubPidStack`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GrubPidSettings {
+    /// ISA gains, Pa of pressure difference per rad.
+    pub gains: IsaGains,
+    /// Sample time, s.
+    pub dt: f64,
+    /// The RLS inertia estimate alongside (`None`: off).
+    pub inertia_estimate: Option<InertiaEstimateSettings>,
+}
+
+impl Default for GrubPidSettings {
+    /// Gains in Pa of pressure difference per rad (assumed, tuned by hand on the 3 lb
+    /// Grub: the loop must beat the loaded link's ≈1.9 N·m/rad net negative stiffness,
+    /// and K_c ≥ 40 psi/rad with the 0.28 s pressure lag goes unstable) at 100 Hz (at
+    /// 20 Hz the loop with that lag goes unstable).
+    fn default() -> Self {
+        GrubPidSettings {
+            gains: IsaGains {
+                kc: 25.0 * PA_PER_PSI,
+                ti: 4.0,
+                td: 0.3,
+            },
+            dt: 0.01,
+            inertia_estimate: None,
+        }
+    }
+}
+
+/// ISA PID on the chamber pressure difference around [`BASE_PRESSURE`]:
+/// `p± = BASE ± diff/2`.
+#[derive(Clone, Debug)]
+pub struct GrubPidStack {
+    pid: Pid,
+    inertia: Option<InertiaEstimate>,
+    initial: (Pid, Option<InertiaEstimate>),
+}
+
+impl GrubPidStack {
+    /// The stack for `settings`.
+    pub fn new(settings: &GrubPidSettings) -> Result<Self, StackError> {
+        let max_diff = 2.0 * BASE_PRESSURE;
+        let pid = Pid::new(PidSettings {
+            gains: settings.gains,
+            dt: settings.dt,
+            output_min: -max_diff,
+            output_max: max_diff,
+            derivative_on_measurement: true,
+            anti_windup: AntiWindup::BackCalculation {
+                tracking_time: None,
+            },
+            ..PidSettings::default()
+        })?;
+        let inertia = estimate(&settings.inertia_estimate, settings.dt)?;
+        Ok(GrubPidStack {
+            pid: pid.clone(),
+            inertia: inertia.clone(),
+            initial: (pid, inertia),
+        })
+    }
+}
+
+impl Controller<NY, NU, NR> for GrubPidStack {
+    type Status = GrubStatus;
+
+    fn step(
+        &mut self,
+        t: f64,
+        y: &SVector<f64, NY>,
+        r: &dyn Reference<NR>,
+    ) -> (SVector<f64, NU>, GrubStatus) {
+        let q_goal = r.at(t)[0];
+        let diff = self.pid.step(q_goal, y[0]).u;
+        let u = Vector2::new(BASE_PRESSURE + diff / 2.0, BASE_PRESSURE - diff / 2.0);
+        let inertia_estimate = self.inertia.as_mut().map_or(f64::NAN, |e| e.update(y));
+        (
+            u,
+            GrubStatus {
+                omega: 0.0,
+                q_ref: q_goal,
+                iterations: 0,
+                optimal: true,
+                inertia_estimate,
+            },
+        )
+    }
+
+    fn reset(&mut self) {
+        (self.pid, self.inertia) = self.initial.clone();
+    }
+}
+
+/// MRAC of the Grub: Eq 13's six parameters, one joint.
+pub type GrubMrac = Mrac<GRUB_PARAMS, 1>;
+
+/// Settings of [`GrubMpcStack`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GrubMpcSettings {
+    /// The controller's model of the Grub (paper A: I = 0.1 kg·m²).
+    pub model: Grub,
+    /// Sample time, s.
+    pub dt: f64,
+    /// Free moves of the plan, 1–20 (`None`: all 20).
+    pub control_horizon: Option<usize>,
+    /// Angle-error weight, 1/rad² per step.
+    pub q: f64,
+    /// Pressure weight, 1/Pa² (picks the least co-contraction).
+    pub r: f64,
+    /// Pressure-move weight, 1/Pa².
+    pub r_delta: f64,
+    /// Largest change of a pressure command per tick, Pa.
+    pub du_max: f64,
+    /// Soft joint-limit penalties: linear (exact L1) and quadratic.
+    pub soft_linear: f64,
+    /// Quadratic soft joint-limit penalty.
+    pub soft_quadratic: f64,
+    /// Time constant of the velocity filter, s.
+    pub velocity_tau: f64,
+    /// MRAC (Eq 8–11) and where Ω goes; `None` is nominal MPC.
+    pub mrac: Option<MracSettings<GRUB_PARAMS, 1>>,
+    /// θ to start MRAC from.
+    pub theta0: SMatrix<f64, GRUB_PARAMS, 1>,
+    /// The RLS inertia estimate alongside (`None`: off).
+    pub inertia_estimate: Option<InertiaEstimateSettings>,
+}
+
+impl Default for GrubMpcSettings {
+    /// Nominal MPC on the I = 0.1 kg·m² model at 20 Hz (assumed: the paper gives no
+    /// rate; 20 steps then cover 1 s, beyond the 0.28 s pressure lag and the 0.23 s
+    /// falling time constant of the loaded link). Weights (assumed, tuned by hand): a 1°
+    /// error weighs as much as a 1.3 psi move; valve slew 3 psi per 50 ms tick (60
+    /// psi/s; the spool valves and the 1 kHz inner loop are faster, this keeps commands
+    /// smooth); soft joint limits at ±120° with an exact penalty.
+    fn default() -> Self {
+        let psi2 = PA_PER_PSI * PA_PER_PSI;
+        GrubMpcSettings {
+            model: model_with_inertia(0.1),
+            dt: 0.05,
+            control_horizon: None,
+            q: 500.0,
+            r: 1e-3 / psi2,
+            r_delta: 0.1 / psi2,
+            du_max: 3.0 * PA_PER_PSI,
+            soft_linear: 1e4,
+            soft_quadratic: 1e2,
+            velocity_tau: 0.02,
+            mrac: None,
+            theta0: SMatrix::zeros(),
+            inertia_estimate: None,
+        }
+    }
+}
+
+impl GrubMpcSettings {
+    /// Paper A's MRAC on this stack with Ω on `path` (assumed gains, tuned by hand; the
+    /// paper gives none): Γ = 1e-3 for every parameter — Φ's entries are accelerations
+    /// of 10–300 rad/s² (a₁₃p⁺ reaches 270 at 20 psi), so Γ|Φ|², the integral gain from
+    /// q_err to Ω, is large already for small Γ, and the loop goes unstable near
+    /// Γ = 1e-2 —, σ = 0.05, and α = 5 1/s (95 % of a step in 0.6 s, about the loaded
+    /// MPC loop's own speed; slower references make q_err large exactly when the MPC
+    /// moves fastest).
+    pub fn paper_mrac(dt: f64, path: OmegaPath) -> MracSettings<GRUB_PARAMS, 1> {
+        MracSettings {
+            dt,
+            alpha: Vector1::new(5.0),
+            gamma: SMatrix::repeat(1e-3),
+            sigma: SMatrix::repeat(0.05),
+            path,
+            ..MracSettings::default()
+        }
+    }
+}
+
+/// The Grub's MPC stack, nominal or with MRAC (see the module docs).
+#[derive(Clone, Debug)]
+pub struct GrubMpcStack {
+    settings: GrubMpcSettings,
+    model: Grub,
+    mpc: GrubMpc,
+    /// `∫₀ʰ e^{As} ds` of the model, mapping a continuous drift to the discrete one.
+    drift_map: SMatrix<f64, 4, 4>,
+    mrac: Option<GrubMrac>,
+    velocity: VelocityFilter,
+    u_prev: Vector2<f64>,
+    /// `g` of Eq 12: the input direction that lowers the joint's acceleration.
+    input_direction: Vector2<f64>,
+    inertia: Option<InertiaEstimate>,
+}
+
+fn grub_linear(model: &Grub, h: f64) -> (LinearModel<4, 2, 1>, SMatrix<f64, 4, 4>) {
+    let continuous = model.paper_form(&Vector4::zeros());
+    let (a_d, drift_map) = expm_and_integral(&continuous.a, h);
+    (
+        LinearModel {
+            a: a_d,
+            b: drift_map * continuous.b,
+            c: SMatrix::<f64, 1, 4>::new(0.0, 1.0, 0.0, 0.0),
+        },
+        drift_map,
+    )
+}
+
+fn input_direction(model: &Grub) -> Vector2<f64> {
+    let j = &model.params.joint;
+    let i = model.inertia();
+    Vector2::new(-i / (2.0 * j.gamma_plus()), i / (2.0 * j.gamma_minus()))
+}
+
+/// The QP data of the Grub's MPC as [`GrubMpcStack`] poses it: the model at `q = 0`
+/// discretised exactly, the weights, the box, rate and soft joint limits, the scaling
+/// (psi), and `∫₀ʰ e^{As} ds`, which maps a continuous drift (gravity, −Ω) to the
+/// discrete one. Tests and benchmarks pose the same problem through this.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GrubProblem {
+    /// The prediction model.
+    pub model: LinearModel<4, 2, 1>,
+    /// `∫₀ʰ e^{As} ds` of the model.
+    pub drift_map: SMatrix<f64, 4, 4>,
+    /// The cost weights.
+    pub weights: Weights<2, 1>,
+    /// Box, rate and soft output limits.
+    pub limits: Limits<2, 1>,
+    /// The solver works in psi.
+    pub scaling: Scaling<2, 1>,
+    /// The MPC's settings.
+    pub mpc: MpcSettings,
+}
+
+impl GrubProblem {
+    /// The problem `settings` pose.
+    pub fn new(settings: &GrubMpcSettings) -> Self {
+        let model = settings.model;
+        let (linear, drift_map) = grub_linear(&model, settings.dt);
+        let p_max = model.params.joint.p_max;
+        GrubProblem {
+            model: linear,
+            drift_map,
+            weights: Weights::diagonal(
+                Vector1::new(settings.q),
+                Vector2::repeat(settings.r),
+                Vector2::repeat(settings.r_delta),
+            ),
+            limits: Limits {
+                u_min: Vector2::zeros(),
+                u_max: Vector2::repeat(p_max),
+                du_max: Vector2::repeat(settings.du_max),
+                y_min: Vector1::new(-model.params.limit),
+                y_max: Vector1::new(model.params.limit),
+                soft_linear: settings.soft_linear,
+                soft_quadratic: settings.soft_quadratic,
+            },
+            scaling: Scaling::inputs(PA_PER_PSI),
+            mpc: MpcSettings {
+                control_horizon: settings.control_horizon,
+                ..MpcSettings::default()
+            },
+        }
+    }
+}
+
+impl GrubMpcStack {
+    /// The stack for `settings`.
+    pub fn new(settings: &GrubMpcSettings) -> Result<Self, StackError> {
+        let model = settings.model;
+        let h = settings.dt;
+        let p = GrubProblem::new(settings);
+        let drift_map = p.drift_map;
+        let mpc = GrubMpc::new(&p.model, &p.weights, &p.limits, &p.scaling, &p.mpc)?;
+        let mrac = match &settings.mrac {
+            Some(m) => Some(GrubMrac::with_theta(
+                MracSettings { dt: h, ..*m },
+                settings.theta0,
+            )?),
+            None => None,
+        };
+        Ok(GrubMpcStack {
+            settings: *settings,
+            mpc,
+            drift_map,
+            mrac,
+            velocity: VelocityFilter::new(h, settings.velocity_tau),
+            u_prev: Vector2::repeat(BASE_PRESSURE),
+            input_direction: input_direction(&model),
+            inertia: estimate(&settings.inertia_estimate, h)?,
+            model,
+        })
+    }
+
+    /// The MRAC, if the stack has one.
+    pub fn mrac(&self) -> Option<&GrubMrac> {
+        self.mrac.as_ref()
+    }
+}
+
+impl Controller<NY, NU, NR> for GrubMpcStack {
+    type Status = GrubStatus;
+
+    fn step(
+        &mut self,
+        t: f64,
+        y: &SVector<f64, NY>,
+        r: &dyn Reference<NR>,
+    ) -> (SVector<f64, NU>, GrubStatus) {
+        let q_goal = r.at(t)[0];
+        let x = Vector4::new(self.velocity.update(y[0]), y[0], y[1], y[2]);
+        let form = self.model.paper_form(&x);
+        let (mut omega, mut q_ref) = (0.0, q_goal);
+        let mut drift = form.d;
+        if let Some(mrac) = &mut self.mrac {
+            let phi = grub_regressor(&form, &x);
+            let out = mrac.step(&Vector1::new(q_goal), &Vector1::new(y[0]), &phi);
+            omega = out.omega[0];
+            q_ref = out.q_ref[0];
+            drift[0] += mrac.path().drift_offset(omega);
+        }
+        let d = self.drift_map * drift;
+        // With MRAC the MPC tracks the reference model's q_ref, the trajectory the
+        // adaptation error is measured against (paper A: q_ref "smooths out the
+        // transition between step changes"); nominal MPC tracks q_goal.
+        let step = self.mpc.step(
+            &x,
+            &self.u_prev,
+            Preview::Held(Vector1::new(q_ref)),
+            Preview::Held(d),
+        );
+        let mut u = step.u;
+        if let Some(mrac) = &self.mrac {
+            let p_max = self.model.params.joint.p_max;
+            u = mrac
+                .path()
+                .adjust_input(&u, omega, &self.input_direction)
+                .map(|p| p.clamp(0.0, p_max));
+        }
+        self.u_prev = u;
+        let inertia_estimate = self.inertia.as_mut().map_or(f64::NAN, |e| e.update(y));
+        (
+            u,
+            GrubStatus {
+                omega,
+                q_ref,
+                iterations: step.info.iterations,
+                optimal: step.info.status.is_optimal(),
+                inertia_estimate,
+            },
+        )
+    }
+
+    fn reset(&mut self) {
+        if let Ok(fresh) = GrubMpcStack::new(&self.settings) {
+            *self = fresh;
+        }
+    }
+
+    fn set_model_payload(&mut self, mass: f64) -> bool {
+        let mut model = self.model;
+        model.params.payload = mass;
+        let (linear, drift_map) = grub_linear(&model, self.settings.dt);
+        if self.mpc.set_model(&linear).is_err() {
+            return false;
+        }
+        self.model = model;
+        self.drift_map = drift_map;
+        self.input_direction = input_direction(&model);
+        true
+    }
+}

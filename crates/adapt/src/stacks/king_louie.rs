@@ -1,0 +1,507 @@
+//! Paper A's King Louie controller: Coupling-Torque MPC (Eq 6) on links 2–4, nominal,
+//! with an offset-free disturbance estimate, or with MRAC (Eq 7–14).
+//!
+//! One control tick:
+//!
+//! ```text
+//! sensors y = [q₁…₄, p⁺₁…₄, p⁻₁…₄] ─► x̂ = [q̇ (filtered differences), q, p⁺, p⁻]
+//!   arm terms at x̂, once: M, M⁻¹, C, g  (the controller's arm model)
+//!   per controlled joint i (0-based 1, 2, 3 = links 2, 3, 4), the split (Eq 6):
+//!     M_ii q̈_i + (C_ii + K_d) q̇_i + K_p q_i = K_γ⁺ p⁺_i − K_γ⁻ p⁻_i − τ_c,i,
+//!     τ_c,i = g_i + Σ_{j≠i} C_ij q̇_j, held over the horizon   (CouplingSplit::QuasiStatic)
+//!     [+ b̂_i: offset-free disturbance estimate]
+//!     [− Ω_i from MRAC (Eq 8–11, regressor Eq 14 on the same terms) in the q̈ row]
+//!     exact ZOH, once per joint ─► MPC over N = 150 steps, N_u ≤ 10 moves
+//!     (box and rate limits); the same ZOH predicts the next angle for b̂
+//!   [u − Ω g with g from the same M: Eq 12]
+//!   joint 0 (link 1, about the vertical): its commands held
+//! ```
+//!
+//! The reference has three channels: the goal angles of links 2, 3, 4 (rad).
+//!
+//! # What "nominal" includes
+//! Nominal CT-MPC is Eq 6 on the controller's model of the arm, with the coupling
+//! torque held over the horizon, and — when [`CtMpcSettings::disturbance_gain`] is
+//! non-zero — an offset-free disturbance estimate: a constant acceleration bias `b̂_i`
+//! per joint, updated every tick from the last one-step prediction error of the joint
+//! angle (`b̂ ← b̂ + L e / F₂₁`, with `F` the joint's `∫₀ʰ e^{As} ds` so that `F₂₁ b` is
+//! the angle a bias `b` adds in one sample), and added to the q̈ row of the drift like
+//! Ω. That is the standard practitioner's integral action in MPC; it is *not* paper
+//! A's nominal controller, which has none (`disturbance_gain = 0`).
+//!
+//! The tuning and the reasons for the split, rate and horizon are measured and written
+//! down in the scenario runner's King Louie documentation (`softctl_cli::robots`).
+
+use crate::controller::{Controller, Reference, Telemetry};
+use crate::estimate::VelocityFilter;
+use crate::mrac::{Mrac, MracSettings, OmegaPath};
+use crate::regressor::{king_louie as kl_regressor, KING_LOUIE_LINKS, KING_LOUIE_PARAMS};
+use crate::stacks::grub::StackError;
+use nalgebra::{SMatrix, SVector, Vector1};
+use softctl_mpc::coupling_torque::{joint_inputs, joint_states};
+use softctl_mpc::{CouplingTorqueMpc, Limits, MpcSettings, Preview, Scaling, Weights};
+use softctl_plant::discretize::expm_and_integral;
+use softctl_plant::king_louie::{CouplingSplit, KingLouie, INPUTS, JOINTS, STATES};
+use softctl_plant::units::PA_PER_PSI;
+use softctl_plant::DiscreteAffine;
+
+/// Measurements `[q₁…₄, p⁺₁…₄, p⁻₁…₄]`.
+pub const NY: usize = 3 * JOINTS;
+/// Inputs `[p⁺_des,1…4, p⁻_des,1…4]`.
+pub const NU: usize = INPUTS;
+/// The controlled joints, 0-based: the paper's links 2, 3 and 4.
+pub const LINKS: [usize; 3] = [1, 2, 3];
+/// Number of controlled links (and reference channels).
+pub const NL: usize = 3;
+/// Prediction horizon, samples (1.5 s at 100 Hz).
+pub const HORIZON: usize = 150;
+/// Largest control horizon, moves ([`CtMpcSettings::control_horizon`] ≤ this).
+pub const CONTROL_HORIZON: usize = 10;
+/// Decision capacity: 2 inputs × [`CONTROL_HORIZON`] moves (no joint-limit slack).
+pub const NZ: usize = 2 * CONTROL_HORIZON;
+/// Row capacity: 2 × ([`CONTROL_HORIZON`] − 1) rate rows (soft joint limits would add
+/// `2 · HORIZON` = 300 rows per joint and double the step cost).
+pub const NM: usize = 2 * (CONTROL_HORIZON - 1);
+/// The Coupling-Torque MPC of this stack: 3 joints, `N = 150`, `N_u ≤ 10`.
+pub type ArmCtMpc = CouplingTorqueMpc<NL, HORIZON, NZ, NM>;
+/// Eq 14's MRAC: 10 parameters for each of links 2–4.
+pub type ArmMrac = Mrac<KING_LOUIE_PARAMS, KING_LOUIE_LINKS>;
+/// θ of [`ArmMrac`], one column per link.
+pub type Theta = SMatrix<f64, KING_LOUIE_PARAMS, KING_LOUIE_LINKS>;
+
+/// The − chamber pressure of every joint at the start, and of joint 0 throughout, Pa
+/// (assumed: 5 psig, a quarter of the range, leaves the + chamber room to lift 3 lb).
+pub const HOLD_PRESSURE: f64 = 5.0 * PA_PER_PSI;
+
+/// Chamber commands that hold `arm` still at `q` with the − chamber at
+/// [`HOLD_PRESSURE`] (+ chamber clamped into the range).
+pub fn holding_input(arm: &KingLouie, q: &SVector<f64, JOINTS>) -> SVector<f64, INPUTS> {
+    let g = arm.chain().gravity(q);
+    let mut u = SVector::<f64, INPUTS>::zeros();
+    for i in 0..JOINTS {
+        let j = &arm.params().joints[i];
+        let torque = j.stiffness * q[i] + g[i];
+        let pp = (torque + j.gamma_minus() * HOLD_PRESSURE) / j.gamma_plus();
+        u[i] = pp.clamp(j.p_min, j.p_max);
+        u[JOINTS + i] = HOLD_PRESSURE;
+    }
+    u
+}
+
+/// MPC weights of one link (the same for all three).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LinkWeights {
+    /// Angle-error weight, 1/rad² (per step).
+    pub q: f64,
+    /// Terminal angle-error weight, 1/rad².
+    pub q_terminal: f64,
+    /// Pressure weight, 1/Pa² (picks the least co-contraction).
+    pub r: f64,
+    /// Pressure-move weight, 1/Pa² (the public node's "cost on changing p_des").
+    pub r_delta: f64,
+}
+
+impl Default for LinkWeights {
+    /// Assumed, tuned by hand on the simulated arm at 100 Hz: Q = 50 /rad² per step, a
+    /// 1° error weighs as much as a 0.4 psi move (R_Δ = 100 /psi²); a terminal weight of
+    /// 10 steps' worth pulls the plan onto the goal by the horizon's end.
+    fn default() -> Self {
+        let psi2 = PA_PER_PSI * PA_PER_PSI;
+        LinkWeights {
+            q: 50.0,
+            q_terminal: 500.0,
+            r: 1e-3 / psi2,
+            r_delta: 100.0 / psi2,
+        }
+    }
+}
+
+/// Settings of [`CtMpcStack`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CtMpcSettings {
+    /// The controller's model of the arm (its payload is what the controller believes).
+    pub model: KingLouie,
+    /// Sample time, s (the horizon is `HORIZON · dt`).
+    pub dt: f64,
+    /// Free moves of each joint's plan, 1–[`CONTROL_HORIZON`] (held after).
+    pub control_horizon: usize,
+    /// Time constant of the velocity filter, s.
+    pub velocity_tau: f64,
+    /// MPC weights.
+    pub weights: LinkWeights,
+    /// Largest change of a pressure command per tick, Pa.
+    pub du_max: f64,
+    /// How the arm is split into joint models.
+    pub split: CouplingSplit,
+    /// Gain `L` of the offset-free disturbance estimate, 0–1 (0 = off).
+    pub disturbance_gain: f64,
+    /// MRAC (Eq 8–14) and where Ω goes; `None` without MRAC.
+    pub mrac: Option<MracSettings<KING_LOUIE_PARAMS, KING_LOUIE_LINKS>>,
+    /// θ to start MRAC from (e.g. θ_{m=0}).
+    pub theta0: Theta,
+}
+
+impl Default for CtMpcSettings {
+    /// Nominal CT-MPC with the disturbance estimate (L = 0.3) on the no-payload model,
+    /// 100 Hz, `N_u = 10`, the quasi-static split, 0.6 psi per tick (60 psi/s, as the
+    /// Grub's), velocity filter τ = 0.05 s (all assumed; measured in the runner's docs).
+    fn default() -> Self {
+        CtMpcSettings {
+            model: KingLouie::default(),
+            dt: 0.01,
+            control_horizon: CONTROL_HORIZON,
+            velocity_tau: 0.05,
+            weights: LinkWeights::default(),
+            du_max: 0.6 * PA_PER_PSI,
+            split: CouplingSplit::QuasiStatic,
+            disturbance_gain: 0.3,
+            mrac: None,
+            theta0: Theta::zeros(),
+        }
+    }
+}
+
+impl CtMpcSettings {
+    /// Paper A's MRAC for this stack with Ω on `path`: α = 1.5 1/s (≈2 s to 95 % of a
+    /// step), Γ = 3e-5 and σ = 0.05 for every parameter (assumed, tuned with no mass
+    /// as the paper did: Eq 14's entries are state times model gains, up to ≈250 1/s²
+    /// times the angle, so Ω acts as a state feedback in the q̈ row; at 100 Hz,
+    /// Γ = 1e-4 drives link 3 into a limit cycle). `follow_goal` for sine goals
+    /// (paper A: q_ref = q_goal).
+    pub fn paper_mrac(
+        dt: f64,
+        path: OmegaPath,
+        follow_goal: bool,
+    ) -> MracSettings<KING_LOUIE_PARAMS, KING_LOUIE_LINKS> {
+        MracSettings {
+            dt,
+            alpha: SVector::repeat(1.5),
+            follow_goal,
+            gamma: SMatrix::repeat(3e-5),
+            sigma: SMatrix::repeat(0.05),
+            path,
+            ..MracSettings::default()
+        }
+    }
+}
+
+/// What the King Louie stack reports each tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct KingLouieStatus {
+    /// MRAC's Ω of links 2–4, rad/s² (0 without MRAC).
+    pub omega: [f64; NL],
+    /// The references the MPCs tracked (MRAC's q_ref, else q_goal), rad.
+    pub q_ref: [f64; NL],
+    /// Disturbance estimate b̂ of links 2–4, rad/s² (0 when off).
+    pub bias: [f64; NL],
+    /// QP iterations of links 2–4.
+    pub iterations: [u32; NL],
+    /// Joint solves that did not end optimal this tick, plus one if a measurement was
+    /// NaN or infinite (held at its last finite value).
+    pub failures: u32,
+}
+
+impl Telemetry for KingLouieStatus {
+    const FIELDS: &'static [(&'static str, &'static str)] = &[
+        ("omega2_rad_s2", "MRAC Ω of joint 2, rad/s²"),
+        ("omega3_rad_s2", "MRAC Ω of joint 3, rad/s²"),
+        ("omega4_rad_s2", "MRAC Ω of joint 4, rad/s²"),
+        ("q_ref2_rad", "reference tracked by joint 2's MPC, rad"),
+        ("q_ref3_rad", "reference tracked by joint 3's MPC, rad"),
+        ("q_ref4_rad", "reference tracked by joint 4's MPC, rad"),
+        (
+            "disturbance2_rad_s2",
+            "disturbance estimate of joint 2, rad/s²",
+        ),
+        (
+            "disturbance3_rad_s2",
+            "disturbance estimate of joint 3, rad/s²",
+        ),
+        (
+            "disturbance4_rad_s2",
+            "disturbance estimate of joint 4, rad/s²",
+        ),
+        (
+            "solver_iterations2_count",
+            "QP iterations of joint 2 this tick",
+        ),
+        (
+            "solver_iterations3_count",
+            "QP iterations of joint 3 this tick",
+        ),
+        (
+            "solver_iterations4_count",
+            "QP iterations of joint 4 this tick",
+        ),
+        (
+            "solver_failures_count",
+            "joint solves not optimal this tick (+1 on a sensor dropout)",
+        ),
+    ];
+
+    fn values(&self, out: &mut [f64]) {
+        for l in 0..NL {
+            out[l] = self.omega[l];
+            out[NL + l] = self.q_ref[l];
+            out[2 * NL + l] = self.bias[l];
+            out[3 * NL + l] = self.iterations[l] as f64;
+        }
+        out[4 * NL] = self.failures as f64;
+    }
+
+    fn solved(&self) -> bool {
+        self.failures == 0
+    }
+}
+
+/// Coupling-Torque MPC of links 2–4 (see the module docs).
+#[derive(Clone, Debug)]
+pub struct CtMpcStack {
+    settings: CtMpcSettings,
+    x0: SVector<f64, STATES>,
+    u0: SVector<f64, INPUTS>,
+    model: KingLouie,
+    mpc: ArmCtMpc,
+    mrac: Option<ArmMrac>,
+    velocity: [VelocityFilter; JOINTS],
+    u_prev: SVector<f64, INPUTS>,
+    bias: [f64; NL],
+    /// Each link's predicted angle for this tick, from the last tick.
+    predicted: Option<[f64; NL]>,
+    /// The last finite value of each measurement (a NaN or infinite sample is replaced
+    /// by it: a sensor dropout holds the channel instead of poisoning the arm model).
+    last_y: SVector<f64, NY>,
+}
+
+impl CtMpcStack {
+    /// The stack for `settings`, condensed first at the state `x0` and starting from
+    /// the commands `u0` (joint 0's are held throughout).
+    pub fn new(
+        settings: &CtMpcSettings,
+        x0: &SVector<f64, STATES>,
+        u0: &SVector<f64, INPUTS>,
+    ) -> Result<Self, StackError> {
+        let model = settings.model;
+        let h = settings.dt;
+        let w = &settings.weights;
+        let weights = Weights {
+            q: SMatrix::from_element(w.q),
+            q_terminal: Some(SMatrix::from_element(w.q_terminal)),
+            r: SMatrix::from_diagonal_element(w.r),
+            r_delta: SMatrix::from_diagonal_element(w.r_delta),
+        };
+        let p = model.params();
+        let limits = Limits {
+            u_min: SVector::zeros(),
+            u_max: SVector::repeat(p.joints[1].p_max),
+            du_max: SVector::repeat(settings.du_max),
+            ..Limits::default()
+        };
+        let mpc_settings = MpcSettings {
+            control_horizon: Some(settings.control_horizon),
+            ..MpcSettings::default()
+        };
+        let form = model.paper_form(x0);
+        let mpc = ArmCtMpc::new(
+            LINKS,
+            h,
+            &form,
+            x0,
+            &[weights; NL],
+            &[limits; NL],
+            &Scaling::inputs(PA_PER_PSI),
+            &mpc_settings,
+        )?;
+        let mrac = match &settings.mrac {
+            Some(m) => Some(ArmMrac::with_theta(
+                MracSettings { dt: h, ..*m },
+                settings.theta0,
+            )?),
+            None => None,
+        };
+        Ok(CtMpcStack {
+            settings: *settings,
+            x0: *x0,
+            u0: *u0,
+            model,
+            mpc,
+            mrac,
+            velocity: [VelocityFilter::new(h, settings.velocity_tau); JOINTS],
+            u_prev: *u0,
+            bias: [0.0; NL],
+            predicted: None,
+            last_y: x0.fixed_rows::<NY>(JOINTS).into_owned(),
+        })
+    }
+
+    /// θ now (zero without MRAC).
+    pub fn theta(&self) -> Theta {
+        self.mrac
+            .as_ref()
+            .map(|m| *m.theta())
+            .unwrap_or_else(Theta::zeros)
+    }
+}
+
+impl Controller<NY, NU, NL> for CtMpcStack {
+    type Status = KingLouieStatus;
+
+    fn step(
+        &mut self,
+        t: f64,
+        y: &SVector<f64, NY>,
+        r: &dyn Reference<NL>,
+    ) -> (SVector<f64, NU>, KingLouieStatus) {
+        let goal = r.at(t);
+        let q_goal = [goal[0], goal[1], goal[2]];
+        let dt = self.settings.dt;
+        let mut sensor_fault = false;
+        for (k, v) in y.iter().enumerate() {
+            if v.is_finite() {
+                self.last_y[k] = *v;
+            } else {
+                sensor_fault = true;
+            }
+        }
+        let y = self.last_y;
+        let mut x = SVector::<f64, STATES>::zeros();
+        for i in 0..JOINTS {
+            x[i] = self.velocity[i].update(y[i]);
+        }
+        x.fixed_rows_mut::<NY>(JOINTS).copy_from(&y);
+        // M, M⁻¹, C, g once; every block below reads them.
+        let terms = self.model.terms(&x);
+        let form = self
+            .model
+            .coupling_form_with(&terms, &x, self.settings.split);
+        // Each joint's exact ZOH, once: the MPC, the bias update and the prediction.
+        let mut zoh = [(SMatrix::<f64, 4, 4>::zeros(), SMatrix::<f64, 4, 4>::zeros()); NL];
+        let mut joint_models = [softctl_mpc::coupling_torque::joint_model(&form, &x, 0); NL];
+        for (l, &j) in LINKS.iter().enumerate() {
+            joint_models[l] = softctl_mpc::coupling_torque::joint_model(&form, &x, j);
+            zoh[l] = expm_and_integral(&joint_models[l].a, dt);
+            if let Some(pred) = self.predicted {
+                let f21 = zoh[l].1[(1, 0)];
+                let e = x[JOINTS + j] - pred[l];
+                if self.settings.disturbance_gain > 0.0 && e.is_finite() && f21 > 0.0 {
+                    self.bias[l] += self.settings.disturbance_gain * e / f21;
+                }
+            }
+        }
+        let (mut omega, mut q_ref, mut rate) = ([0.0; NL], q_goal, [0.0; NL]);
+        let mut accel = self.bias;
+        if let Some(mrac) = &mut self.mrac {
+            let paper = self
+                .model
+                .coupling_form_with(&terms, &x, CouplingSplit::Blocks);
+            let phi = kl_regressor(&paper, &x);
+            let q = SVector::<f64, NL>::from_fn(|l, _| x[JOINTS + LINKS[l]]);
+            let out = mrac.step(&SVector::from(q_goal), &q, &phi);
+            for l in 0..NL {
+                omega[l] = out.omega[l];
+                q_ref[l] = out.q_ref[l];
+                rate[l] = out.q_ref_rate[l];
+                accel[l] += mrac.path().drift_offset(omega[l]);
+            }
+        }
+        let offsets: [SVector<f64, 4>; NL] =
+            core::array::from_fn(|l| zoh[l].1.column(0) * accel[l]);
+        // The reference over the horizon: MRAC's reference model run forward (Eq 8,
+        // exact for a held goal), or the goal held.
+        let follow_goal = self.mrac.as_ref().is_some_and(|m| m.settings().follow_goal);
+        let alpha: [f64; NL] = match &self.mrac {
+            Some(m) => core::array::from_fn(|l| m.settings().alpha[l]),
+            None => [0.0; NL],
+        };
+        let previews: [[SVector<f64, 1>; HORIZON]; NL] = core::array::from_fn(|l| {
+            core::array::from_fn(|k| {
+                if self.mrac.is_some() && !follow_goal && rate[l] != 0.0 {
+                    let decay = libm::exp(-alpha[l] * dt * (k + 1) as f64);
+                    Vector1::new(q_goal[l] + (q_ref[l] - q_goal[l]) * decay)
+                } else {
+                    Vector1::new(q_ref[l])
+                }
+            })
+        });
+        let setpoints: [Preview<'_, SVector<f64, 1>, HORIZON>; NL] =
+            core::array::from_fn(|l| Preview::Sequence(&previews[l]));
+        let discrete: [DiscreteAffine<4, 2>; NL] = core::array::from_fn(|l| {
+            let (e, f) = zoh[l];
+            DiscreteAffine {
+                a: e,
+                b: f * joint_models[l].b,
+                d: f * joint_models[l].d,
+                dt,
+            }
+        });
+        let step = self
+            .mpc
+            .step_discrete(&discrete, &x, &self.u_prev, &setpoints, &offsets);
+        let mut u = step.u;
+        if let Some(mrac) = &self.mrac {
+            if mrac.path() == OmegaPath::Input {
+                for (l, &j) in LINKS.iter().enumerate() {
+                    let jp = &self.model.params().joints[j];
+                    let inertia = terms.m[(j, j)];
+                    let ui = joint_inputs(j);
+                    let dir = SVector::<f64, 2>::new(
+                        -inertia / (2.0 * jp.gamma_plus()),
+                        inertia / (2.0 * jp.gamma_minus()),
+                    );
+                    let adj = mrac.path().adjust_input(
+                        &SVector::<f64, 2>::new(u[ui[0]], u[ui[1]]),
+                        omega[l],
+                        &dir,
+                    );
+                    u[ui[0]] = adj[0].clamp(0.0, jp.p_max);
+                    u[ui[1]] = adj[1].clamp(0.0, jp.p_max);
+                }
+            }
+        }
+        // Last line of defence: a valve never sees a non-finite command.
+        for k in 0..NU {
+            if !u[k].is_finite() {
+                u[k] = self.u_prev[k];
+            }
+        }
+        // Predict each link's angle at the next tick with the applied input.
+        let mut predicted = [0.0; NL];
+        for (l, &j) in LINKS.iter().enumerate() {
+            let s = joint_states(j);
+            let ui = joint_inputs(j);
+            let xi = SVector::<f64, 4>::from_fn(|r, _| x[s[r]]);
+            let ul = SVector::<f64, 2>::new(u[ui[0]], u[ui[1]]);
+            let (e, f) = zoh[l];
+            let next = e * xi + f * (joint_models[l].b * ul + joint_models[l].d) + offsets[l];
+            predicted[l] = next[1];
+        }
+        self.predicted = Some(predicted);
+        self.u_prev = u;
+        let mut failures = u32::from(sensor_fault);
+        let iterations = core::array::from_fn(|l| {
+            failures += u32::from(!step.info[l].status.is_optimal());
+            step.info[l].iterations
+        });
+        (
+            u,
+            KingLouieStatus {
+                omega,
+                q_ref,
+                bias: self.bias,
+                iterations,
+                failures,
+            },
+        )
+    }
+
+    fn reset(&mut self) {
+        if let Ok(fresh) = CtMpcStack::new(&self.settings, &self.x0, &self.u0) {
+            *self = fresh;
+        }
+    }
+
+    fn set_model_payload(&mut self, mass: f64) -> bool {
+        self.model.set_payload(mass);
+        true
+    }
+}

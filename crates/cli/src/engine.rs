@@ -1,0 +1,474 @@
+//! The closed loop, written once for every robot: a plant integrated at its own rate,
+//! a [`Controller`] sampled at the control rate, its input held in between (a
+//! zero-order hold, as on the hardware), payload events at exact ticks, and a
+//! [`Sink`] that sees every tick while the run goes.
+//!
+//! Per tick (`DESIGN.md`): apply the events due → measure the plant (plus seeded
+//! noise) → `controller.step(t, y, reference)` → saturate the input as the hardware
+//! would → hand `(t, x, y, r, u, status)` to the sink → hold `u` over the plant's RK4
+//! sub-steps. The loop allocates nothing per tick (its row buffers are sized before
+//! the first), so the controller's own no-allocation guarantee carries over to the
+//! simulated loop; what the sink does with a row is the sink's business.
+
+use crate::log::{Channel, LogError, McapLog};
+use nalgebra::SVector;
+use softctl_adapt::controller::{Controller, Reference, Telemetry};
+use softctl_plant::noise::SensorNoise;
+use softctl_plant::{simulate_hold, Measured, Plant};
+use std::path::{Path, PathBuf};
+
+/// A simulated robot the loop can drive: a plant with sensors and a payload.
+pub trait Robot<const NX: usize, const NU: usize, const NY: usize>:
+    Plant<NX, NU> + Measured<NX, NY>
+{
+    /// Attaches a payload of `mass` kg (0 removes it).
+    fn set_payload(&mut self, mass: f64);
+    /// The payload now, kg.
+    fn payload(&self) -> f64;
+}
+
+impl Robot<4, 2, 3> for softctl_plant::grub::Grub {
+    fn set_payload(&mut self, mass: f64) {
+        self.params.payload = mass;
+    }
+    fn payload(&self) -> f64 {
+        self.params.payload
+    }
+}
+
+impl Robot<16, 8, 12> for softctl_plant::king_louie::KingLouie {
+    fn set_payload(&mut self, mass: f64) {
+        softctl_plant::king_louie::KingLouie::set_payload(self, mass);
+    }
+    fn payload(&self) -> f64 {
+        softctl_plant::king_louie::KingLouie::payload(self)
+    }
+}
+
+impl Robot<8, 4, 2> for softctl_plant::carr::Carr {
+    /// The CARR carries no payload.
+    fn set_payload(&mut self, _mass: f64) {}
+    fn payload(&self) -> f64 {
+        0.0
+    }
+}
+
+/// Timing of a closed-loop run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Timing {
+    /// Controller sample time, s.
+    pub dt_control: f64,
+    /// RK4 steps of the plant per control sample.
+    pub substeps: usize,
+    /// Control ticks in the run.
+    pub ticks: usize,
+}
+
+/// A payload change at a tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Event {
+    /// When, s: applied at the first tick at or after it.
+    pub t: f64,
+    /// The payload from then on, kg.
+    pub payload_kg: f64,
+    /// Whether the controller's model is told.
+    pub known: bool,
+}
+
+/// One log topic: its name, schema name and `(field, description)` pairs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Topic {
+    /// Topic name, e.g. `/grub/state`.
+    pub name: String,
+    /// Schema name, e.g. `softctl.GrubState`.
+    pub schema: String,
+    /// Fields with their descriptions (units in the names).
+    pub fields: Vec<(String, String)>,
+}
+
+impl Topic {
+    /// A topic from borrowed names.
+    pub fn new(name: &str, schema: &str, fields: &[(&str, &str)]) -> Self {
+        Topic {
+            name: name.to_string(),
+            schema: schema.to_string(),
+            fields: fields
+                .iter()
+                .map(|(n, d)| (n.to_string(), d.to_string()))
+                .collect(),
+        }
+    }
+}
+
+/// The topics of a run, in the order of the rows the loop writes.
+pub const STATE: usize = 0;
+/// Index of the measurement topic.
+pub const MEASUREMENT: usize = 1;
+/// Index of the reference topic.
+pub const REFERENCE: usize = 2;
+/// Index of the input topic.
+pub const INPUT: usize = 3;
+/// Index of the controller-status topic.
+pub const CONTROLLER: usize = 4;
+
+/// Where the ticks of a run go, as they happen.
+pub trait Sink {
+    /// Called once before the first tick with the run's topics.
+    fn open(&mut self, topics: &[Topic]) -> Result<(), LogError>;
+    /// One tick at simulated time `t`: one row per topic, in the topics' order.
+    fn write(&mut self, t: f64, rows: &[&[f64]]) -> Result<(), LogError>;
+    /// Called once after the last tick.
+    fn close(&mut self) -> Result<(), LogError>;
+}
+
+/// Every tick in memory, for metrics, Python and tests.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Memory {
+    topics: Vec<Topic>,
+    t: Vec<f64>,
+    /// Row-major values of each topic.
+    data: Vec<Vec<f64>>,
+}
+
+impl Memory {
+    /// The topics seen.
+    pub fn topics(&self) -> &[Topic] {
+        &self.topics
+    }
+
+    /// Tick times, s.
+    pub fn t(&self) -> &[f64] {
+        &self.t
+    }
+
+    /// Number of ticks.
+    pub fn len(&self) -> usize {
+        self.t.len()
+    }
+
+    /// Whether no tick was seen.
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+
+    /// Every value of `field` in topic number `topic`, one per tick.
+    pub fn column(&self, topic: usize, field: &str) -> Option<Vec<f64>> {
+        let t = self.topics.get(topic)?;
+        let k = t.fields.iter().position(|(n, _)| n == field)?;
+        let n = t.fields.len();
+        Some(
+            self.data[topic]
+                .iter()
+                .skip(k)
+                .step_by(n)
+                .copied()
+                .collect(),
+        )
+    }
+
+    /// Every value of `field` in the topic named `topic`.
+    pub fn column_by_name(&self, topic: &str, field: &str) -> Option<Vec<f64>> {
+        let i = self.topics.iter().position(|t| t.name == topic)?;
+        self.column(i, field)
+    }
+
+    /// Row `tick` of topic number `topic`.
+    pub fn row(&self, topic: usize, tick: usize) -> &[f64] {
+        let n = self.topics[topic].fields.len();
+        &self.data[topic][tick * n..(tick + 1) * n]
+    }
+}
+
+impl Sink for Memory {
+    fn open(&mut self, topics: &[Topic]) -> Result<(), LogError> {
+        self.topics = topics.to_vec();
+        self.data = vec![Vec::new(); topics.len()];
+        self.t.clear();
+        Ok(())
+    }
+
+    fn write(&mut self, t: f64, rows: &[&[f64]]) -> Result<(), LogError> {
+        self.t.push(t);
+        for (d, r) in self.data.iter_mut().zip(rows) {
+            d.extend_from_slice(r);
+        }
+        Ok(())
+    }
+
+    fn close(&mut self) -> Result<(), LogError> {
+        Ok(())
+    }
+}
+
+/// An MCAP log written while the run goes: JSON messages with JSON Schemas (see
+/// [`crate::log`]), the current chunk closed once per simulated second so that a run
+/// that is stopped loses at most the last second.
+pub struct McapSink {
+    path: PathBuf,
+    log: Option<McapLog>,
+    channels: Vec<Channel>,
+    next_flush: f64,
+}
+
+impl McapSink {
+    /// A log at `path` (created, with its folders, when the run opens it).
+    pub fn new(path: impl AsRef<Path>) -> Self {
+        McapSink {
+            path: path.as_ref().to_path_buf(),
+            log: None,
+            channels: Vec::new(),
+            next_flush: 1.0,
+        }
+    }
+
+    /// The log's path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl Sink for McapSink {
+    fn open(&mut self, topics: &[Topic]) -> Result<(), LogError> {
+        let mut log = McapLog::create(&self.path)?;
+        self.channels.clear();
+        for t in topics {
+            let fields: Vec<(&str, &str)> = t
+                .fields
+                .iter()
+                .map(|(a, b)| (a.as_str(), b.as_str()))
+                .collect();
+            self.channels
+                .push(log.channel(&t.name, &t.schema, &fields)?);
+        }
+        self.log = Some(log);
+        Ok(())
+    }
+
+    fn write(&mut self, t: f64, rows: &[&[f64]]) -> Result<(), LogError> {
+        let Some(log) = self.log.as_mut() else {
+            return Ok(());
+        };
+        for (c, r) in self.channels.iter().zip(rows) {
+            log.write(*c, t, r)?;
+        }
+        if t >= self.next_flush {
+            log.flush()?;
+            self.next_flush = t.floor() + 1.0;
+        }
+        Ok(())
+    }
+
+    fn close(&mut self) -> Result<(), LogError> {
+        match self.log.take() {
+            Some(log) => log.finish().map(|_| ()),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Both sinks see every tick.
+pub struct Tee<'a>(pub &'a mut dyn Sink, pub &'a mut dyn Sink);
+
+impl Sink for Tee<'_> {
+    fn open(&mut self, topics: &[Topic]) -> Result<(), LogError> {
+        self.0.open(topics)?;
+        self.1.open(topics)
+    }
+    fn write(&mut self, t: f64, rows: &[&[f64]]) -> Result<(), LogError> {
+        self.0.write(t, rows)?;
+        self.1.write(t, rows)
+    }
+    fn close(&mut self) -> Result<(), LogError> {
+        self.0.close()?;
+        self.1.close()
+    }
+}
+
+/// What the loop reports at its end.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Outcome<const NX: usize> {
+    /// The final true state.
+    pub x: SVector<f64, NX>,
+    /// Ticks whose status said a solve was not optimal.
+    pub solver_failures: usize,
+}
+
+/// Runs `controller` against `plant` from `x0` (see the module docs). `topics` name the
+/// rows: state (`NX` values and the payload), measurement, reference (`NR`), input and
+/// the controller's status. `progress` is called with the fraction done about a
+/// hundred times.
+pub fn run<P, C, const NX: usize, const NU: usize, const NY: usize, const NR: usize>(
+    plant: &mut P,
+    x0: SVector<f64, NX>,
+    timing: Timing,
+    noise: &mut SensorNoise<NY>,
+    controller: &mut C,
+    reference: &dyn Reference<NR>,
+    events: &[Event],
+    topics: &[Topic],
+    sink: &mut dyn Sink,
+    progress: &mut dyn FnMut(f64),
+) -> Result<Outcome<NX>, LogError>
+where
+    P: Robot<NX, NU, NY>,
+    C: Controller<NY, NU, NR>,
+{
+    sink.open(topics)?;
+    let mut state = vec![0.0; NX + 1];
+    let mut status_row = vec![0.0; C::Status::FIELDS.len()];
+    let mut x = x0;
+    let mut next_event = 0;
+    let mut failures = 0;
+    let report_every = (timing.ticks / 100).max(1);
+    for k in 0..timing.ticks {
+        let t = k as f64 * timing.dt_control;
+        while next_event < events.len() && events[next_event].t <= t + 1e-9 {
+            let e = events[next_event];
+            plant.set_payload(e.payload_kg);
+            if e.known {
+                controller.set_model_payload(e.payload_kg);
+            }
+            next_event += 1;
+        }
+        let y = noise.corrupt(&plant.measure(&x));
+        let (u, status) = controller.step(t, &y, reference);
+        let u = plant.saturate(&u);
+        let r = reference.at(t);
+        state[..NX].copy_from_slice(x.as_slice());
+        state[NX] = plant.payload();
+        status.values(&mut status_row);
+        failures += usize::from(!status.solved());
+        sink.write(
+            t,
+            &[
+                &state,
+                y.as_slice(),
+                r.as_slice(),
+                u.as_slice(),
+                &status_row,
+            ],
+        )?;
+        x = simulate_hold(&*plant, t, &x, &u, timing.dt_control, timing.substeps);
+        if k % report_every == 0 {
+            progress(k as f64 / timing.ticks as f64);
+        }
+    }
+    sink.close()?;
+    progress(1.0);
+    Ok(Outcome {
+        x,
+        solver_failures: failures,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector1;
+
+    /// ẋ = −x + u, measured directly.
+    #[derive(Clone, Copy)]
+    struct Lag {
+        payload: f64,
+    }
+    impl Plant<1, 1> for Lag {
+        fn derivative(&self, _t: f64, x: &SVector<f64, 1>, u: &SVector<f64, 1>) -> SVector<f64, 1> {
+            u - x * (1.0 + self.payload)
+        }
+    }
+    impl Measured<1, 1> for Lag {
+        fn measure(&self, x: &SVector<f64, 1>) -> SVector<f64, 1> {
+            *x
+        }
+    }
+    impl Robot<1, 1, 1> for Lag {
+        fn set_payload(&mut self, mass: f64) {
+            self.payload = mass;
+        }
+        fn payload(&self) -> f64 {
+            self.payload
+        }
+    }
+
+    #[derive(Clone, Copy)]
+    struct Seen(f64);
+    impl Telemetry for Seen {
+        const FIELDS: &'static [(&'static str, &'static str)] = &[("y", "the measurement")];
+        fn values(&self, out: &mut [f64]) {
+            out[0] = self.0;
+        }
+    }
+
+    /// u = r, held: the plant's step response is the closed form.
+    struct Feedthrough;
+    impl Controller<1, 1, 1> for Feedthrough {
+        type Status = Seen;
+        fn step(
+            &mut self,
+            t: f64,
+            y: &SVector<f64, 1>,
+            r: &dyn Reference<1>,
+        ) -> (SVector<f64, 1>, Seen) {
+            (r.at(t), Seen(y[0]))
+        }
+        fn reset(&mut self) {}
+    }
+
+    fn topics() -> Vec<Topic> {
+        vec![
+            Topic::new("/lag/state", "S", &[("x", ""), ("payload_kg", "")]),
+            Topic::new("/lag/measurement", "M", &[("y", "")]),
+            Topic::new("/lag/reference", "R", &[("r", "")]),
+            Topic::new("/lag/input", "I", &[("u", "")]),
+            Topic::new("/lag/controller", "C", &[("y", "")]),
+        ]
+    }
+
+    #[test]
+    fn the_held_input_gives_the_closed_form_and_events_land_on_their_tick() {
+        let mut plant = Lag { payload: 0.0 };
+        let mut memory = Memory::default();
+        let timing = Timing {
+            dt_control: 0.1,
+            substeps: 20,
+            ticks: 30,
+        };
+        let events = [Event {
+            t: 2.0,
+            payload_kg: 1.0,
+            known: false,
+        }];
+        let mut fractions = Vec::new();
+        let out = run(
+            &mut plant,
+            Vector1::new(0.0),
+            timing,
+            &mut SensorNoise::new(Vector1::new(0.0), 1),
+            &mut Feedthrough,
+            &Vector1::new(1.0),
+            &events,
+            &topics(),
+            &mut memory,
+            &mut |f| fractions.push(f),
+        )
+        .unwrap();
+        assert_eq!(memory.len(), 30);
+        let x = memory.column(STATE, "x").unwrap();
+        // Before the event: x(t) = 1 − e^{−t} at every tick (RK4 at 5 ms: 1e-10).
+        for k in 0..=20 {
+            let t = k as f64 * 0.1;
+            assert!((x[k] - (1.0 - (-t).exp())).abs() < 1e-9, "{k}");
+        }
+        // From t = 2 the payload doubles the pole: x → 1/2 as e^{−2(t−2)}.
+        let x20 = 1.0 - (-2.0f64).exp();
+        let xf = 0.5 + (x20 - 0.5) * (-2.0f64).exp();
+        assert!((out.x[0] - xf).abs() < 1e-9);
+        let payload = memory.column(STATE, "payload_kg").unwrap();
+        assert_eq!((payload[19], payload[20]), (0.0, 1.0));
+        assert_eq!(
+            memory.column(CONTROLLER, "y").unwrap(),
+            memory.column(MEASUREMENT, "y").unwrap()
+        );
+        assert_eq!(fractions.last(), Some(&1.0));
+    }
+}

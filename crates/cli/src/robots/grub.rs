@@ -1,0 +1,594 @@
+//! Paper A's Grub: the 1-DoF inflatable inverted pendulum with a tip mass, under PID,
+//! nominal MPC or MRAC/MPC (the stacks of `softctl_adapt::stacks::grub`).
+//!
+//! Defaults (a key left out of the scenario): the truth carries paper A's 3 lb; the
+//! controller's model has I = 0.1 kg·m² (paper A); MPC stacks run at 20 Hz and PID at
+//! 100 Hz (assumed: the paper gives no rate; PID at 20 Hz with the 0.28 s pressure lag
+//! goes unstable), the plant by RK4 at 1 kHz; IMU noise 0.1° and pressure noise
+//! 0.05 psi (assumed); the run starts upright at rest with both chambers at
+//! [`BASE_PRESSURE`]. The stacks' own defaults are documented where they are defined.
+//!
+//! Topics: `/grub/state` (`qd_rad_s`, `q_rad`, `p_plus_pa`, `p_minus_pa`,
+//! `payload_kg`), `/grub/measurement`, `/grub/reference` (`q_goal_rad`),
+//! `/grub/input`, `/grub/controller` ([`GrubStatus`]'s fields).
+
+use super::{
+    duration, events, finite, gain_matrix, joint_waveform, log_path, non_negative, payload,
+    positive, rates, sink_and_run, theta0, theta_rows, unused, write_theta, Check, Metrics,
+    RunError, RunOptions, RunOutput, Waveform,
+};
+use crate::engine::{self, Event, Timing, Topic};
+use crate::metrics::step_metrics;
+use crate::scenario::{ControllerKind, FieldError, ScenarioFile};
+use nalgebra::{Vector3, Vector4};
+use softctl_adapt::mrac::{MracSettings, OmegaPath};
+use softctl_adapt::pid::IsaGains;
+use softctl_adapt::regressor::GRUB_PARAMS;
+use softctl_adapt::stacks::grub::{
+    model_with_inertia, GrubMpcSettings, GrubMpcStack, GrubPidSettings, GrubPidStack, GrubStatus,
+    InertiaEstimateSettings, BASE_PRESSURE,
+};
+use softctl_adapt::Telemetry;
+use softctl_plant::grub::{Grub, GrubParams, PAPER_PAYLOAD_KG};
+use softctl_plant::noise::SensorNoise;
+use softctl_plant::units::{deg_to_rad, PA_PER_PSI};
+
+/// The Grub's controllers (the registry: one variant per controller type).
+#[derive(Clone, Debug)]
+enum Stack {
+    Pid(Box<GrubPidStack>),
+    Mpc(Box<GrubMpcStack>),
+}
+
+/// A Grub scenario, checked and built.
+#[derive(Clone, Debug)]
+pub struct Prepared {
+    plant: Grub,
+    stack: Stack,
+    controller: &'static str,
+    reference: Waveform<1>,
+    timing: Timing,
+    noise: Vector3<f64>,
+    events: Vec<Event>,
+    metrics_start: f64,
+}
+
+/// The controller's display name.
+fn display_name(kind: ControllerKind) -> &'static str {
+    match kind {
+        ControllerKind::Pid => "PID",
+        ControllerKind::MracMpc => "MRAC/MPC",
+        ControllerKind::MracInput => "MRAC/MPC (Eq 12, on u)",
+        _ => "Nominal MPC",
+    }
+}
+
+fn truth(file: &ScenarioFile) -> Check<Grub> {
+    let p = &file.scenario.plant;
+    unused(
+        p.regulator_tau_s.is_some(),
+        "plant.regulator_tau_s",
+        "by the Grub",
+    )?;
+    unused(
+        p.linkage_stiffness_nm_per_rad.is_some(),
+        "plant.linkage_stiffness_nm_per_rad",
+        "by the Grub",
+    )?;
+    unused(
+        p.damping_nms_per_rad.is_some(),
+        "plant.damping_nms_per_rad",
+        "by the Grub",
+    )?;
+    unused(
+        p.footplate_inertia_kg_m2.is_some(),
+        "plant.footplate_inertia_kg_m2",
+        "by the Grub",
+    )?;
+    unused(p.friction_nm.is_some(), "plant.friction_nm", "by the Grub")?;
+    let mut params = GrubParams {
+        payload: payload("plant", p.payload_kg, p.payload_lb)?.unwrap_or(PAPER_PAYLOAD_KG),
+        ..GrubParams::default()
+    };
+    if let Some(k) = p.stiffness_nm_per_rad {
+        params.joint.stiffness = non_negative("plant.stiffness_nm_per_rad", k)?;
+    }
+    if let Some(m) = p.link_mass_kg {
+        let m = positive("plant.link_mass_kg", m)?;
+        let l = params.tip_distance;
+        params.link_mass = m;
+        params.link_inertia = m * l * l / 3.0;
+    }
+    if let Some(l) = p.tip_distance_m {
+        let l = positive("plant.tip_distance_m", l)?;
+        if l > 2.0 {
+            return Err(FieldError::new(
+                "plant.tip_distance_m",
+                "must be at most 2 m",
+            ));
+        }
+        params.tip_distance = l;
+        params.link_com = l / 2.0;
+        params.link_inertia = params.link_mass * l * l / 3.0;
+    }
+    Ok(Grub::new(params))
+}
+
+fn model(file: &ScenarioFile) -> Check<Grub> {
+    let m = &file.scenario.model;
+    let link = GrubParams::default().link_inertia;
+    match (
+        m.inertia_kg_m2,
+        payload("model", m.payload_kg, m.payload_lb)?,
+    ) {
+        (Some(_), Some(_)) => Err(FieldError::new(
+            "model.inertia_kg_m2",
+            "give the model's inertia or its payload, not both",
+        )),
+        (Some(i), None) => {
+            if !(i.is_finite() && i >= link && i <= 100.0) {
+                return Err(FieldError::new(
+                    "model.inertia_kg_m2",
+                    format!("must be between the bare link's {link:.4} and 100 kg·m², got {i}"),
+                ));
+            }
+            Ok(model_with_inertia(i))
+        }
+        (None, Some(kg)) => Ok(Grub::new(GrubParams {
+            payload: kg,
+            ..GrubParams::default()
+        })),
+        (None, None) => Ok(model_with_inertia(0.1)),
+    }
+}
+
+fn inertia_estimate(file: &ScenarioFile, truth: &Grub) -> Check<Option<InertiaEstimateSettings>> {
+    match &file.scenario.controller.rls {
+        Some(r) => {
+            let i0 = positive(
+                "controller.rls.initial_inertia_kg_m2",
+                r.initial_inertia_kg_m2,
+            )?;
+            Ok(Some(InertiaEstimateSettings {
+                model: *truth,
+                initial: i0,
+            }))
+        }
+        None => Ok(None),
+    }
+}
+
+fn velocity_tau(file: &ScenarioFile, default: f64) -> Check<f64> {
+    match &file.scenario.controller.estimate {
+        Some(e) => {
+            unused(
+                e.disturbance_gain.is_some(),
+                "controller.estimate.disturbance_gain",
+                "by the Grub",
+            )?;
+            non_negative(
+                "controller.estimate.velocity_tau_s",
+                e.velocity_tau_s.unwrap_or(default),
+            )
+        }
+        None => Ok(default),
+    }
+}
+
+fn mpc_settings(
+    file: &ScenarioFile,
+    kind: ControllerKind,
+    dt: f64,
+    truth: &Grub,
+    depth: usize,
+) -> Result<GrubMpcSettings, RunError> {
+    let loc = |e: FieldError| RunError::from(file.locate(e));
+    let c = &file.scenario.controller;
+    let mut s = GrubMpcSettings {
+        model: model(file).map_err(loc)?,
+        dt,
+        inertia_estimate: inertia_estimate(file, truth).map_err(loc)?,
+        velocity_tau: velocity_tau(file, GrubMpcSettings::default().velocity_tau).map_err(loc)?,
+        ..GrubMpcSettings::default()
+    };
+    let psi2 = PA_PER_PSI * PA_PER_PSI;
+    if let Some(m) = &c.mpc {
+        (|| -> Check<()> {
+            if let Some(n) = m.horizon {
+                if n != 20 {
+                    return Err(FieldError::new(
+                        "controller.mpc.horizon",
+                        format!("the Grub's MPC is built for N = 20, got {n}"),
+                    ));
+                }
+            }
+            if let Some(n) = m.control_horizon {
+                if !(1..=20).contains(&n) {
+                    return Err(FieldError::new(
+                        "controller.mpc.control_horizon",
+                        format!("must be 1–20, got {n}"),
+                    ));
+                }
+                s.control_horizon = Some(n);
+            }
+            unused(
+                m.q_terminal.is_some(),
+                "controller.mpc.q_terminal",
+                "by the Grub's MPC",
+            )?;
+            unused(
+                m.r.is_some(),
+                "controller.mpc.r",
+                "by the Grub (use r_per_psi2)",
+            )?;
+            unused(m.split.is_some(), "controller.mpc.split", "by the Grub")?;
+            if let Some(q) = m.q {
+                s.q = non_negative("controller.mpc.q", q)?;
+            }
+            if let Some(r) = m.r_per_psi2 {
+                s.r = non_negative("controller.mpc.r_per_psi2", r)? / psi2;
+            }
+            if let Some(r) = m.r_delta_per_psi2 {
+                s.r_delta = non_negative("controller.mpc.r_delta_per_psi2", r)? / psi2;
+            }
+            if s.r + s.r_delta <= 0.0 {
+                return Err(FieldError::new(
+                    "controller.mpc.r_per_psi2",
+                    "r_per_psi2 or r_delta_per_psi2 must be > 0",
+                ));
+            }
+            if let Some(d) = m.du_max_psi {
+                s.du_max = positive("controller.mpc.du_max_psi", d)? * PA_PER_PSI;
+            }
+            if let Some(v) = m.soft_linear {
+                s.soft_linear = non_negative("controller.mpc.soft_linear", v)?;
+            }
+            if let Some(v) = m.soft_quadratic {
+                s.soft_quadratic = non_negative("controller.mpc.soft_quadratic", v)?;
+            }
+            Ok(())
+        })()
+        .map_err(loc)?;
+    }
+    let path = match kind {
+        ControllerKind::MracMpc => Some(OmegaPath::PredictionModel),
+        ControllerKind::MracInput => Some(OmegaPath::Input),
+        _ => None,
+    };
+    match (path, &c.mrac) {
+        (None, Some(_)) => {
+            return Err(loc(FieldError::new(
+                "controller.mrac",
+                "not used by nominal MPC (kind = \"mrac-mpc\" or \"mrac-input\")",
+            )))
+        }
+        (Some(path), m) => {
+            let mut mrac = GrubMpcSettings::paper_mrac(dt, path);
+            if let Some(m) = m {
+                mrac_keys(&mut mrac, m).map_err(loc)?;
+            }
+            s.mrac = Some(mrac);
+            s.theta0 = theta0::<GRUB_PARAMS, 1>(file, depth)?;
+        }
+        (None, None) => {}
+    }
+    Ok(s)
+}
+
+/// Applies the scenario's MRAC keys to `mrac`.
+pub(super) fn mrac_keys<const J: usize, const L: usize>(
+    mrac: &mut MracSettings<J, L>,
+    m: &crate::scenario::MracSection,
+) -> Check<()> {
+    if let Some(a) = m.alpha_per_s {
+        mrac.alpha = nalgebra::SVector::repeat(non_negative("controller.mrac.alpha_per_s", a)?);
+    }
+    if let Some(g) = &m.gamma {
+        mrac.gamma = gain_matrix("controller.mrac.gamma", g)?;
+    }
+    if let Some(g) = &m.sigma {
+        mrac.sigma = gain_matrix("controller.mrac.sigma", g)?;
+    }
+    if let Some(d) = m.deadband_deg {
+        mrac.deadband = deg_to_rad(non_negative("controller.mrac.deadband_deg", d)?);
+    }
+    if let Some(f) = m.follow_goal {
+        mrac.follow_goal = f;
+    }
+    mrac.validate()
+        .map_err(|e| FieldError::new("controller.mrac", e.to_string()))
+}
+
+fn pid_settings(file: &ScenarioFile, dt: f64, truth: &Grub) -> Check<GrubPidSettings> {
+    let c = &file.scenario.controller;
+    unused(c.mpc.is_some(), "controller.mpc", "by PID")?;
+    unused(c.mrac.is_some(), "controller.mrac", "by PID")?;
+    let mut s = GrubPidSettings {
+        dt,
+        inertia_estimate: inertia_estimate(file, truth)?,
+        ..GrubPidSettings::default()
+    };
+    if let Some(p) = &c.pid {
+        unused(
+            p.kc.is_some(),
+            "controller.pid.kc",
+            "by the Grub (use kc_psi_per_rad)",
+        )?;
+        unused(
+            p.lambda_s.is_some(),
+            "controller.pid.lambda_s",
+            "by the Grub",
+        )?;
+        let g = s.gains;
+        s.gains = IsaGains {
+            kc: finite(
+                "controller.pid.kc_psi_per_rad",
+                p.kc_psi_per_rad.unwrap_or(g.kc / PA_PER_PSI),
+            )? * PA_PER_PSI,
+            ti: positive("controller.pid.ti_s", p.ti_s.unwrap_or(g.ti))?,
+            td: non_negative("controller.pid.td_s", p.td_s.unwrap_or(g.td))?,
+        };
+    }
+    Ok(s)
+}
+
+/// Checks the scenario and builds its plant, controller and reference.
+pub fn prepare(file: &ScenarioFile, depth: usize) -> Result<Prepared, RunError> {
+    let loc = |e: FieldError| RunError::from(file.locate(e));
+    let s = &file.scenario;
+    let c = &s.controller;
+    let plant = truth(file).map_err(loc)?;
+    let default_dt = match c.kind {
+        ControllerKind::Pid => 0.01,
+        _ => 0.05,
+    };
+    let (dt, substeps) = rates(file, default_dt).map_err(loc)?;
+    let (reference, natural) = joint_waveform::<1>(file).map_err(loc)?;
+    let (length, ticks) = duration(file, natural.unwrap_or(f64::INFINITY), dt).map_err(loc)?;
+    let events = events(file, length).map_err(loc)?;
+    (|| -> Check<()> {
+        unused(c.ilc.is_some(), "controller.ilc", "by the Grub")?;
+        unused(c.models.is_some(), "controller.models", "by the Grub")?;
+        unused(
+            s.noise.encoder_rad.is_some(),
+            "noise.encoder_rad",
+            "by the Grub",
+        )?;
+        Ok(())
+    })()
+    .map_err(loc)?;
+    let angle = non_negative("noise.angle_deg", s.noise.angle_deg.unwrap_or(0.1)).map_err(loc)?;
+    let pressure =
+        non_negative("noise.pressure_psi", s.noise.pressure_psi.unwrap_or(0.05)).map_err(loc)?;
+    let stack_error = |e: softctl_adapt::stacks::grub::StackError| {
+        loc(FieldError::new("controller", e.to_string()))
+    };
+    let stack = match c.kind {
+        ControllerKind::Pid => Stack::Pid(Box::new(
+            GrubPidStack::new(&pid_settings(file, dt, &plant).map_err(loc)?)
+                .map_err(stack_error)?,
+        )),
+        ControllerKind::Mpc | ControllerKind::MracMpc | ControllerKind::MracInput => {
+            unused(c.pid.is_some(), "controller.pid", "by MPC").map_err(loc)?;
+            Stack::Mpc(Box::new(
+                GrubMpcStack::new(&mpc_settings(file, c.kind, dt, &plant, depth)?)
+                    .map_err(stack_error)?,
+            ))
+        }
+        other => {
+            return Err(loc(FieldError::new(
+                "controller.kind",
+                format!(
+                    "`{}` is not a Grub controller (pid, mpc, mrac-mpc, mrac-input)",
+                    other.name()
+                ),
+            )))
+        }
+    };
+    let metrics_start = match s.metrics.start_s {
+        Some(t) => non_negative("metrics.start_s", t).map_err(loc)?,
+        None => 0.0,
+    };
+    Ok(Prepared {
+        plant,
+        stack,
+        controller: display_name(c.kind),
+        reference,
+        timing: Timing {
+            dt_control: dt,
+            substeps,
+            ticks,
+        },
+        noise: Vector3::new(
+            deg_to_rad(angle),
+            pressure * PA_PER_PSI,
+            pressure * PA_PER_PSI,
+        ),
+        events,
+        metrics_start,
+    })
+}
+
+/// The Grub's topics.
+pub fn topics() -> Vec<Topic> {
+    vec![
+        Topic::new(
+            "/grub/state",
+            "softctl.GrubState",
+            &[
+                ("qd_rad_s", "joint velocity, rad/s"),
+                ("q_rad", "joint angle, rad (0 = upright)"),
+                ("p_plus_pa", "+ chamber pressure, Pa gauge"),
+                ("p_minus_pa", "− chamber pressure, Pa gauge"),
+                ("payload_kg", "tip payload of the truth, kg"),
+            ],
+        ),
+        Topic::new(
+            "/grub/measurement",
+            "softctl.GrubMeasurement",
+            &[
+                ("q_rad", "measured angle, rad"),
+                ("p_plus_pa", "measured + pressure, Pa gauge"),
+                ("p_minus_pa", "measured − pressure, Pa gauge"),
+            ],
+        ),
+        Topic::new(
+            "/grub/reference",
+            "softctl.GrubReference",
+            &[("q_goal_rad", "goal angle, rad")],
+        ),
+        Topic::new(
+            "/grub/input",
+            "softctl.ChamberCommand",
+            &[
+                ("p_plus_des_pa", "commanded + pressure, Pa gauge"),
+                ("p_minus_des_pa", "commanded − pressure, Pa gauge"),
+            ],
+        ),
+        Topic::new(
+            "/grub/controller",
+            "softctl.GrubControllerStatus",
+            GrubStatus::FIELDS,
+        ),
+    ]
+}
+
+/// Runs a prepared Grub scenario.
+pub fn run(
+    prepared: Prepared,
+    file: &ScenarioFile,
+    options: &RunOptions,
+    progress: &mut dyn FnMut(f64),
+) -> Result<RunOutput, RunError> {
+    let Prepared {
+        mut plant,
+        mut stack,
+        controller,
+        reference,
+        timing,
+        noise,
+        events,
+        metrics_start,
+    } = prepared;
+    let log = log_path(file, options);
+    let topics = topics();
+    let true_inertia = plant.inertia();
+    let x0 = Vector4::new(0.0, 0.0, BASE_PRESSURE, BASE_PRESSURE);
+    let mut sensor = SensorNoise::new(noise, file.scenario.seed);
+    let (memory, failures) = sink_and_run(&log, &mut |sink| {
+        let out = match &mut stack {
+            Stack::Pid(c) => engine::run(
+                &mut plant,
+                x0,
+                timing,
+                &mut sensor,
+                c.as_mut(),
+                &reference,
+                &events,
+                &topics,
+                sink,
+                progress,
+            )?,
+            Stack::Mpc(c) => engine::run(
+                &mut plant,
+                x0,
+                timing,
+                &mut sensor,
+                c.as_mut(),
+                &reference,
+                &events,
+                &topics,
+                sink,
+                progress,
+            )?,
+        };
+        Ok(out.solver_failures)
+    })?;
+    let theta = match &stack {
+        Stack::Mpc(c) => c.mrac().map(|m| *m.theta()),
+        Stack::Pid(_) => None,
+    };
+    if let Some(t) = &theta {
+        write_theta(file, options, t)?;
+    }
+    let metrics = metrics(
+        &memory,
+        timing.dt_control,
+        metrics_start,
+        failures,
+        true_inertia,
+    );
+    Ok(RunOutput {
+        name: file.name().to_string(),
+        robot: file.scenario.robot,
+        controller,
+        memory,
+        metrics,
+        log,
+        theta: theta.map(|t| theta_rows(&t)).unwrap_or_default(),
+        dt_control: timing.dt_control,
+    })
+}
+
+/// Paper A's metrics from what the sink saw: `rms_error_rad`, `goal_error_rad`,
+/// `rise_time_s`, `steps`, `solver_failures`, and with the RLS estimate
+/// `inertia_estimate_kg_m2` (at the end), `inertia_truth_kg_m2` and
+/// `inertia_settling_s` (±5 % from the first step on; NaN if never).
+pub fn metrics(
+    memory: &engine::Memory,
+    dt: f64,
+    start: f64,
+    failures: usize,
+    true_inertia: f64,
+) -> Metrics {
+    let from = memory
+        .t()
+        .iter()
+        .position(|t| *t >= start - 1e-9)
+        .unwrap_or(0);
+    let goal = memory
+        .column(engine::REFERENCE, "q_goal_rad")
+        .unwrap_or_default();
+    let q = memory.column(engine::STATE, "q_rad").unwrap_or_default();
+    let m = step_metrics(&goal[from.min(goal.len())..], &q[from.min(q.len())..], dt);
+    let mut out = Metrics::default();
+    out.push("rms_error_rad", m.rms);
+    out.push("goal_error_rad", m.goal_error);
+    out.push("rise_time_s", m.rise_time);
+    out.push("steps", m.steps as f64);
+    out.push("solver_failures", failures as f64);
+    let estimate = memory
+        .column(engine::CONTROLLER, "inertia_estimate_kg_m2")
+        .unwrap_or_default();
+    if estimate.last().is_some_and(|e| e.is_finite()) {
+        out.push("inertia_estimate_kg_m2", *estimate.last().unwrap());
+        out.push("inertia_truth_kg_m2", true_inertia);
+        out.push(
+            "inertia_settling_s",
+            settling_time(memory.t(), &goal, &estimate, true_inertia, 0.05).unwrap_or(f64::NAN),
+        );
+    }
+    out
+}
+
+/// Seconds after the first step command until `estimate` stays within `band` (0.05 =
+/// ±5 %) of `truth` for the rest of the run (paper A: 0.4 s for ±5 %).
+pub fn settling_time(
+    t: &[f64],
+    goal: &[f64],
+    estimate: &[f64],
+    truth: f64,
+    band: f64,
+) -> Option<f64> {
+    let first_step = (1..goal.len()).find(|&k| goal[k] != goal[k - 1])?;
+    let outside = |k: usize| {
+        let e = estimate[k];
+        !(e.is_finite() && (e - truth).abs() <= band * truth)
+    };
+    if outside(t.len() - 1) {
+        return None;
+    }
+    let last_out = (first_step..t.len()).rev().find(|&k| outside(k));
+    let settled = last_out.map_or(first_step, |k| k + 1);
+    Some(t[settled] - t[first_step])
+}

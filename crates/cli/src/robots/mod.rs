@@ -1,0 +1,602 @@
+//! From a scenario to a run: each robot's module checks the scenario's keys, builds the
+//! truth plant, the controller stack (from `softctl_adapt::stacks`), the reference and
+//! the events, runs [`crate::engine::run`] and computes the papers' metrics from what
+//! the sink saw.
+//!
+//! # The controller registry
+//! Each robot module has one `match` from the scenario's `controller.kind` to a
+//! controller type: adding a controller is one new type implementing
+//! `softctl_adapt::Controller` plus one line there (and its name in
+//! [`crate::scenario::ControllerKind`]).
+
+pub mod carr;
+pub mod grub;
+pub mod king_louie;
+
+use crate::engine::Memory;
+use crate::log::LogError;
+use crate::scenario::{FieldError, Gain, RobotKind, ScenarioError, ScenarioFile};
+use std::path::PathBuf;
+
+/// How a scenario runs.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RunOptions {
+    /// Folder of the log (`<dir>/<name>.mcap`); `None`: the scenario's `log.path` or
+    /// `runs/<name>.mcap`.
+    pub out_dir: Option<PathBuf>,
+    /// Write no log, whatever the scenario says.
+    pub no_log: bool,
+}
+
+/// Why a run failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The scenario is wrong (exit code 2).
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// The log could not be written (exit code 1).
+    #[error(transparent)]
+    Log(#[from] LogError),
+    /// The run could not be carried out (exit code 1).
+    #[error("{0}")]
+    Runtime(String),
+}
+
+impl RunError {
+    /// The process exit code for this error: 2 for a wrong scenario, 1 otherwise.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            RunError::Scenario(_) => 2,
+            _ => 1,
+        }
+    }
+}
+
+/// A run's metrics: named numbers in a fixed order (angles in rad, times in s).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Metrics(pub Vec<(String, f64)>);
+
+impl Metrics {
+    /// The value named `name`.
+    pub fn get(&self, name: &str) -> Option<f64> {
+        self.0.iter().find(|(n, _)| n == name).map(|(_, v)| *v)
+    }
+
+    fn push(&mut self, name: impl Into<String>, value: f64) {
+        self.0.push((name.into(), value));
+    }
+}
+
+/// The result of a run.
+#[derive(Clone, Debug)]
+pub struct RunOutput {
+    /// The scenario's name.
+    pub name: String,
+    /// The robot.
+    pub robot: RobotKind,
+    /// The controller's display name.
+    pub controller: &'static str,
+    /// Every tick.
+    pub memory: Memory,
+    /// The papers' metrics.
+    pub metrics: Metrics,
+    /// The log written, if any.
+    pub log: Option<PathBuf>,
+    /// MRAC's θ at the end, one row of parameters per link (empty without MRAC).
+    pub theta: Vec<Vec<f64>>,
+    /// Control sample time, s.
+    pub dt_control: f64,
+}
+
+/// Runs a scenario.
+pub fn run(file: &ScenarioFile, options: &RunOptions) -> Result<RunOutput, RunError> {
+    run_nested(file, options, 0)
+}
+
+/// Checks a scenario: every key, and that its plant, controller and reference build.
+pub fn check(file: &ScenarioFile) -> Result<(), RunError> {
+    match file.scenario.robot {
+        RobotKind::Grub => grub::prepare(file, 0).map(|_| ()),
+        RobotKind::KingLouie => king_louie::prepare(file, 0).map(|_| ()),
+        RobotKind::Carr => carr::prepare(file).map(|_| ()),
+    }
+}
+
+fn run_nested(
+    file: &ScenarioFile,
+    options: &RunOptions,
+    depth: usize,
+) -> Result<RunOutput, RunError> {
+    let mut progress = |_f: f64| {};
+    run_with_progress(file, options, depth, &mut progress)
+}
+
+/// Runs a scenario, reporting the fraction done to `progress`.
+pub fn run_with_progress(
+    file: &ScenarioFile,
+    options: &RunOptions,
+    depth: usize,
+    progress: &mut dyn FnMut(f64),
+) -> Result<RunOutput, RunError> {
+    match file.scenario.robot {
+        RobotKind::Grub => grub::run(grub::prepare(file, depth)?, file, options, progress),
+        RobotKind::KingLouie => {
+            king_louie::run(king_louie::prepare(file, depth)?, file, options, progress)
+        }
+        RobotKind::Carr => carr::run(carr::prepare(file)?, file, options, progress),
+    }
+}
+
+/// The log path of a run, or `None` when logging is off.
+pub fn log_path_of(file: &ScenarioFile, options: &RunOptions) -> Option<PathBuf> {
+    log_path(file, options)
+}
+
+fn log_path(file: &ScenarioFile, options: &RunOptions) -> Option<PathBuf> {
+    if options.no_log || file.scenario.log.mcap == Some(false) {
+        return None;
+    }
+    let name = format!("{}.mcap", file.name());
+    Some(match (&options.out_dir, &file.scenario.log.path) {
+        (Some(dir), _) => dir.join(name),
+        (None, Some(p)) => p.clone(),
+        (None, None) => PathBuf::from("runs").join(name),
+    })
+}
+
+/// Runs the loop into memory and, when a log is wanted, into an MCAP file written
+/// while the run goes.
+fn sink_and_run(
+    log: &Option<PathBuf>,
+    body: &mut dyn FnMut(&mut dyn crate::engine::Sink) -> Result<usize, LogError>,
+) -> Result<(Memory, usize), RunError> {
+    let mut memory = Memory::default();
+    let failures = match log {
+        Some(path) => {
+            let mut mcap = crate::engine::McapSink::new(path);
+            let mut tee = crate::engine::Tee(&mut memory, &mut mcap);
+            body(&mut tee)?
+        }
+        None => body(&mut memory)?,
+    };
+    Ok((memory, failures))
+}
+
+// ---------------------------------------------------------------------------------
+// Checks shared by the robots
+// ---------------------------------------------------------------------------------
+
+type Check<T> = Result<T, FieldError>;
+
+fn finite(key: &str, v: f64) -> Check<f64> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(FieldError::new(key, format!("must be finite, got {v}")))
+    }
+}
+
+fn positive(key: &str, v: f64) -> Check<f64> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(FieldError::new(
+            key,
+            format!("must be finite and > 0, got {v}"),
+        ))
+    }
+}
+
+fn non_negative(key: &str, v: f64) -> Check<f64> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(v)
+    } else {
+        Err(FieldError::new(
+            key,
+            format!("must be finite and ≥ 0, got {v}"),
+        ))
+    }
+}
+
+/// Heaviest payload any entry point accepts, kg (assumed: three times paper A's 3 lb
+/// maximum; beyond it the inflatable links would not hold it).
+pub const MAX_PAYLOAD_KG: f64 = 10.0;
+
+/// A payload given in kg or lb (not both), in 0–[`MAX_PAYLOAD_KG`].
+fn payload(prefix: &str, kg: Option<f64>, lb: Option<f64>) -> Check<Option<f64>> {
+    let key = |k: &str| {
+        if prefix.is_empty() {
+            k.to_string()
+        } else {
+            format!("{prefix}.{k}")
+        }
+    };
+    let (value, k) = match (kg, lb) {
+        (Some(_), Some(_)) => {
+            return Err(FieldError::new(
+                key("payload_lb"),
+                "give the payload in kg or in lb, not both",
+            ))
+        }
+        (Some(m), None) => (m, key("payload_kg")),
+        (None, Some(m)) => (m * softctl_plant::units::KG_PER_LB, key("payload_lb")),
+        (None, None) => return Ok(None),
+    };
+    if !(value.is_finite() && (0.0..=MAX_PAYLOAD_KG).contains(&value)) {
+        return Err(FieldError::new(
+            k,
+            format!("must be a mass in 0–{MAX_PAYLOAD_KG} kg (0–22 lb), got {value} kg"),
+        ));
+    }
+    Ok(Some(value))
+}
+
+/// The controller and plant rates: `(dt_control, substeps)`.
+fn rates(file: &ScenarioFile, default_control: f64) -> Check<(f64, usize)> {
+    let r = &file.scenario.rates;
+    let dt = positive(
+        "rates.control_dt_s",
+        r.control_dt_s.unwrap_or(default_control),
+    )?;
+    let plant = positive("rates.plant_dt_s", r.plant_dt_s.unwrap_or(1e-3))?;
+    let n = (dt / plant).round();
+    if n < 1.0 || (n * plant - dt).abs() > 1e-9 * dt {
+        return Err(FieldError::new(
+            "rates.plant_dt_s",
+            format!("must divide the control sample time {dt} s into whole steps"),
+        ));
+    }
+    if n > 1e6 {
+        return Err(FieldError::new(
+            "rates.plant_dt_s",
+            "more than 10⁶ plant steps per tick",
+        ));
+    }
+    Ok((dt, n as usize))
+}
+
+/// The run's length and number of ticks from the reference's length `natural` (s).
+fn duration(file: &ScenarioFile, natural: f64, dt: f64) -> Check<(f64, usize)> {
+    let d = match file.scenario.duration_s {
+        Some(d) => positive("duration_s", d)?,
+        None => natural,
+    };
+    if d < dt {
+        return Err(FieldError::new(
+            if file.scenario.duration_s.is_some() {
+                "duration_s"
+            } else {
+                "reference"
+            },
+            format!("the run ({d} s) is shorter than one control tick ({dt} s)"),
+        ));
+    }
+    if d / dt > 1e8 {
+        return Err(FieldError::new("duration_s", "more than 10⁸ control ticks"));
+    }
+    Ok((d, (d / dt).round() as usize))
+}
+
+/// The scenario's payload events, checked against the run's length.
+fn events(file: &ScenarioFile, duration: f64) -> Check<Vec<crate::engine::Event>> {
+    let mut last = f64::NEG_INFINITY;
+    let mut out = Vec::new();
+    for (i, e) in file.scenario.events.iter().enumerate() {
+        let key = format!("events[{i}]");
+        let t = non_negative(&format!("{key}.t_s"), e.t_s)?;
+        if t < last {
+            return Err(FieldError::new(
+                format!("{key}.t_s"),
+                "events must be in time order",
+            ));
+        }
+        if t >= duration {
+            return Err(FieldError::new(
+                format!("{key}.t_s"),
+                format!("{t} s is after the end of the run ({duration} s)"),
+            ));
+        }
+        last = t;
+        let m = payload(&key, e.payload_kg, e.payload_lb)?
+            .ok_or_else(|| FieldError::new(format!("{key}.payload_kg"), "missing"))?;
+        out.push(crate::engine::Event {
+            t,
+            payload_kg: m,
+            known: e.known,
+        });
+    }
+    Ok(out)
+}
+
+/// A gain matrix `J × L` from a scenario's [`Gain`].
+fn gain_matrix<const J: usize, const L: usize>(
+    key: &str,
+    gain: &Gain,
+) -> Check<nalgebra::SMatrix<f64, J, L>> {
+    let m: nalgebra::SMatrix<f64, J, L> = match gain {
+        Gain::All(v) => nalgebra::SMatrix::repeat(*v),
+        Gain::PerParameter(v) if v.len() == J => {
+            nalgebra::SMatrix::from_fn(|j, _| v[j])
+        }
+        Gain::PerLink(rows) if rows.len() == L && rows.iter().all(|r| r.len() == J) => {
+            nalgebra::SMatrix::from_fn(|j, l| rows[l][j])
+        }
+        _ => {
+            return Err(FieldError::new(
+                key,
+                format!("must be a number, a list of {J} (one per parameter) or {L} lists of {J} (one per link)"),
+            ))
+        }
+    };
+    if m.iter().all(|v| v.is_finite() && *v >= 0.0) {
+        Ok(m)
+    } else {
+        Err(FieldError::new(key, "must be finite and ≥ 0"))
+    }
+}
+
+/// MRAC's θ₀ from the scenario (inline, a θ file or another scenario's final θ).
+fn theta0<const J: usize, const L: usize>(
+    file: &ScenarioFile,
+    depth: usize,
+) -> Result<nalgebra::SMatrix<f64, J, L>, RunError> {
+    let Some(m) = &file.scenario.controller.mrac else {
+        return Ok(nalgebra::SMatrix::zeros());
+    };
+    let given = [
+        m.theta0.is_some(),
+        m.theta0_file.is_some(),
+        m.theta0_from.is_some(),
+    ];
+    if given.iter().filter(|g| **g).count() > 1 {
+        return Err(file
+            .locate(FieldError::new(
+                "controller.mrac.theta0",
+                "give θ₀ one way: theta0, theta0_file or theta0_from",
+            ))
+            .into());
+    }
+    let from_rows = |key: &str, rows: &[Vec<f64>]| -> Check<nalgebra::SMatrix<f64, J, L>> {
+        if rows.len() != L || rows.iter().any(|r| r.len() != J) {
+            return Err(FieldError::new(
+                key,
+                format!("must be {L} rows (one per link) of {J} parameters"),
+            ));
+        }
+        let t: nalgebra::SMatrix<f64, J, L> = nalgebra::SMatrix::from_fn(|j, l| rows[l][j]);
+        if t.iter().all(|v| v.is_finite()) {
+            Ok(t)
+        } else {
+            Err(FieldError::new(key, "must be finite"))
+        }
+    };
+    if let Some(rows) = &m.theta0 {
+        return from_rows("controller.mrac.theta0", rows).map_err(|e| file.locate(e).into());
+    }
+    if let Some(path) = &m.theta0_file {
+        let path = file.resolve(path);
+        return softctl_adapt::mrac::load_theta::<J, L>(&path).map_err(|e| {
+            file.locate(FieldError::new(
+                "controller.mrac.theta0_file",
+                format!("{}: {e}", path.display()),
+            ))
+            .into()
+        });
+    }
+    if let Some(path) = &m.theta0_from {
+        let key = "controller.mrac.theta0_from";
+        if depth >= 4 {
+            return Err(file
+                .locate(FieldError::new(key, "θ₀ scenarios nest more than 4 deep"))
+                .into());
+        }
+        let path = file.resolve(path);
+        let inner = ScenarioFile::load(&path, &[])?;
+        // A θ₀ run is deterministic: run each scenario once per process.
+        let cached = THETA_RUNS.lock().ok().and_then(|c| {
+            c.iter()
+                .find(|(s, _)| *s == inner.scenario)
+                .map(|(_, t)| t.clone())
+        });
+        let theta = match cached {
+            Some(t) => t,
+            None => {
+                let out = run_nested(
+                    &inner,
+                    &RunOptions {
+                        no_log: true,
+                        ..RunOptions::default()
+                    },
+                    depth + 1,
+                )?;
+                if let Ok(mut c) = THETA_RUNS.lock() {
+                    c.push((inner.scenario.clone(), out.theta.clone()));
+                }
+                out.theta
+            }
+        };
+        return from_rows(key, &theta).map_err(|e| {
+            file.locate(FieldError::new(
+                key,
+                format!("{}: its θ does not fit: {}", path.display(), e.message),
+            ))
+            .into()
+        });
+    }
+    Ok(nalgebra::SMatrix::zeros())
+}
+
+/// Final θ of the θ₀ scenarios run in this process.
+static THETA_RUNS: std::sync::Mutex<Vec<(crate::Scenario, Vec<Vec<f64>>)>> =
+    std::sync::Mutex::new(Vec::new());
+
+/// `theta` as rows of parameters, one per link.
+fn theta_rows<const J: usize, const L: usize>(
+    theta: &nalgebra::SMatrix<f64, J, L>,
+) -> Vec<Vec<f64>> {
+    (0..L)
+        .map(|l| theta.column(l).iter().copied().collect())
+        .collect()
+}
+
+/// Writes `theta` where the scenario's `log.theta_out` says.
+fn write_theta<const J: usize, const L: usize>(
+    file: &ScenarioFile,
+    options: &RunOptions,
+    theta: &nalgebra::SMatrix<f64, J, L>,
+) -> Result<(), RunError> {
+    if options.no_log {
+        return Ok(());
+    }
+    if let Some(p) = &file.scenario.log.theta_out {
+        if let Some(dir) = p.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .map_err(|e| RunError::Runtime(format!("{}: {e}", p.display())))?;
+        }
+        softctl_adapt::mrac::save_theta(p, theta)
+            .map_err(|e| RunError::Runtime(format!("{}: {e}", p.display())))?;
+    }
+    Ok(())
+}
+
+/// Rejects a key of the scenario that this robot or controller does not use.
+fn unused(present: bool, key: &str, why: &str) -> Check<()> {
+    if present {
+        Err(FieldError::new(key, format!("not used {why}")))
+    } else {
+        Ok(())
+    }
+}
+
+/// A scenario's reference as a [`Reference`](softctl_adapt::Reference): steps or
+/// sines (paper B's Table 3 experiments are sines too).
+#[derive(Clone, Debug, PartialEq)]
+pub enum Waveform<const NR: usize> {
+    /// Piecewise-constant goals, rad.
+    Steps {
+        /// Goal rows.
+        goals: Vec<[f64; NR]>,
+        /// Time each row is held, s.
+        hold: f64,
+    },
+    /// A sine per channel, rad.
+    Sine(softctl_adapt::reference::Sine<NR>),
+}
+
+impl<const NR: usize> softctl_adapt::Reference<NR> for Waveform<NR> {
+    fn at(&self, t: f64) -> nalgebra::SVector<f64, NR> {
+        match self {
+            Waveform::Steps { goals, hold } => {
+                softctl_adapt::reference::Steps { goals, hold: *hold }.at(t)
+            }
+            Waveform::Sine(s) => s.at(t),
+        }
+    }
+}
+
+/// Largest goal or amplitude of a joint, deg (the joints' ±120° range).
+const JOINT_RANGE_DEG: f64 = 120.0;
+
+/// Steps or a sine of `NR` joint angles from the scenario's `reference` (in degrees
+/// there), with the reference's own length (`None` for a sine).
+fn joint_waveform<const NR: usize>(file: &ScenarioFile) -> Check<(Waveform<NR>, Option<f64>)> {
+    use crate::scenario::{GoalRow, ReferenceKind};
+    let r = &file.scenario.reference;
+    let deg = softctl_plant::units::deg_to_rad;
+    let in_range = |v: f64| v.is_finite() && v.abs() < JOINT_RANGE_DEG;
+    match r.kind {
+        ReferenceKind::Steps => {
+            unused(
+                r.amplitude_deg.is_some(),
+                "reference.amplitude_deg",
+                "by steps",
+            )?;
+            unused(
+                r.frequency_hz.is_some(),
+                "reference.frequency_hz",
+                "by steps",
+            )?;
+            unused(r.experiment.is_some(), "reference.experiment", "by steps")?;
+            let rows = r.goals_deg.as_ref().ok_or_else(|| {
+                FieldError::new("reference.goals_deg", "missing: steps need goals")
+            })?;
+            if rows.is_empty() {
+                return Err(FieldError::new(
+                    "reference.goals_deg",
+                    "must hold at least one step",
+                ));
+            }
+            let mut goals = Vec::with_capacity(rows.len());
+            for (i, row) in rows.iter().enumerate() {
+                let values: Vec<f64> = match row {
+                    GoalRow::One(v) => vec![*v],
+                    GoalRow::Many(v) => v.clone(),
+                };
+                let key = format!("reference.goals_deg[{i}]");
+                if values.len() != NR {
+                    return Err(FieldError::new(
+                        key,
+                        format!(
+                            "must hold {NR} angle(s), one per controlled joint, got {}",
+                            values.len()
+                        ),
+                    ));
+                }
+                if !values.iter().all(|v| in_range(*v)) {
+                    return Err(FieldError::new(
+                        key,
+                        "angles must be finite and within ±120°",
+                    ));
+                }
+                goals.push(core::array::from_fn(|k| deg(values[k])));
+            }
+            let hold = positive(
+                "reference.hold_s",
+                r.hold_s.ok_or_else(|| {
+                    FieldError::new("reference.hold_s", "missing: steps need a hold time")
+                })?,
+            )?;
+            let natural = goals.len() as f64 * hold;
+            Ok((Waveform::Steps { goals, hold }, Some(natural)))
+        }
+        ReferenceKind::Sine => {
+            unused(r.goals_deg.is_some(), "reference.goals_deg", "by a sine")?;
+            unused(r.hold_s.is_some(), "reference.hold_s", "by a sine")?;
+            unused(r.experiment.is_some(), "reference.experiment", "by a sine")?;
+            let a = r.amplitude_deg.as_ref().ok_or_else(|| {
+                FieldError::new(
+                    "reference.amplitude_deg",
+                    "missing: a sine needs amplitudes",
+                )
+            })?;
+            if a.len() != NR || !a.iter().all(|v| in_range(*v)) {
+                return Err(FieldError::new(
+                    "reference.amplitude_deg",
+                    format!("must be {NR} finite amplitude(s) within ±120°"),
+                ));
+            }
+            let f = positive(
+                "reference.frequency_hz",
+                r.frequency_hz.ok_or_else(|| {
+                    FieldError::new(
+                        "reference.frequency_hz",
+                        "missing: a sine needs a frequency",
+                    )
+                })?,
+            )?;
+            if file.scenario.duration_s.is_none() {
+                return Err(FieldError::new(
+                    "duration_s",
+                    "missing: a sine reference needs duration_s",
+                ));
+            }
+            let sine =
+                softctl_adapt::reference::Sine::new(core::array::from_fn(|k| deg(a[k])), [f; NR]);
+            Ok((Waveform::Sine(sine), None))
+        }
+        ReferenceKind::Table3 => Err(FieldError::new(
+            "reference.kind",
+            "table3 is paper B's CARR experiments; this robot takes steps or sine",
+        )),
+    }
+}

@@ -1,0 +1,206 @@
+//! Every shipped scenario parses, reads back the same when written out, runs and
+//! writes a log that holds every tick; and the experiments of the README give the
+//! figures the README prints, to the printed digits.
+
+use softctl_cli::engine::STATE;
+use softctl_cli::scenario::Override;
+use softctl_cli::shipped::SHIPPED;
+use softctl_cli::{run, RunOptions, ScenarioFile};
+
+fn load(name: &str, sets: &[&str]) -> ScenarioFile {
+    let sets: Vec<Override> = sets.iter().map(|s| s.parse().unwrap()).collect();
+    ScenarioFile::load(format!("scenarios/{name}"), &sets).unwrap()
+}
+
+#[test]
+fn every_shipped_scenario_round_trips_runs_and_logs() {
+    assert!(SHIPPED.len() >= 40, "{} shipped", SHIPPED.len());
+    let dir = std::env::temp_dir().join(format!("softctl-shipped-{}", std::process::id()));
+    for (path, _) in SHIPPED {
+        let file = load(path, &[]);
+        let back = ScenarioFile::parse(&file.to_toml(), &[]).unwrap();
+        let mut expected = file.scenario.clone();
+        expected.name = back.scenario.name.clone();
+        assert_eq!(back.scenario, expected, "{path}");
+        softctl_cli::check(&file).unwrap_or_else(|e| panic!("{path}: {e}"));
+        // Two seconds of each, or to just past its last event (the θ₀ runs they start
+        // from run in full, once).
+        let length = file
+            .scenario
+            .events
+            .last()
+            .map_or(2.0, |e| (e.t_s + 2.0).ceil());
+        let duration = format!("duration_s={length}");
+        let short = load(path, &[&duration, "log.mcap=true"]);
+        let out = run(
+            &short,
+            &RunOptions {
+                out_dir: Some(dir.clone()),
+                no_log: false,
+            },
+        )
+        .unwrap_or_else(|e| panic!("{path}: {e}"));
+        let log = out.log.as_ref().expect("a log");
+        let topic = &out.memory.topics()[STATE].name;
+        let state = softctl_cli::log::read_topic(log, topic).unwrap();
+        assert_eq!(state.len(), out.memory.len(), "{path}");
+        assert_eq!(
+            out.memory.len(),
+            (length / out.dt_control).round() as usize,
+            "{path}"
+        );
+        assert!(out.metrics.0.iter().any(|(_, v)| v.is_finite()), "{path}");
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// Runs `name` without a log and checks `metric` (deg for angles in rad, as printed)
+/// against the README's figure to its printed digits.
+fn figures(name: &str, expected: &[(&str, f64, usize)]) {
+    let out = run(
+        &load(name, &[]),
+        &RunOptions {
+            out_dir: None,
+            no_log: true,
+        },
+    )
+    .unwrap_or_else(|e| panic!("{name}: {e}"));
+    for &(metric, value, digits) in expected {
+        let v = out
+            .metrics
+            .get(metric)
+            .unwrap_or_else(|| panic!("{name}: no {metric}"));
+        let v = if metric.ends_with("_rad") && !name.starts_with("carr/") {
+            v.to_degrees()
+        } else {
+            v
+        };
+        // Within half a unit of the last printed digit.
+        let half = 0.5 * 10f64.powi(-(digits as i32)) + 1e-9;
+        assert!(
+            (v - value).abs() <= half,
+            "{name}: {metric} = {v}, printed {value}"
+        );
+    }
+}
+
+#[test]
+fn the_grub_experiments_give_the_readme_figures() {
+    let rms = "rms_error_rad";
+    let goal = "goal_error_rad";
+    let rise = "rise_time_s";
+    figures(
+        "grub/table1_nominal.toml",
+        &[(rms, 4.00, 2), (goal, 0.16, 2), (rise, 0.33, 2)],
+    );
+    figures(
+        "grub/table1_mrac_mpc.toml",
+        &[(rms, 4.19, 2), (goal, 0.16, 2), (rise, 0.68, 2)],
+    );
+    figures("grub/wrong_model_nominal.toml", &[(goal, 3.89, 2)]);
+    figures("grub/wrong_model_mrac_mpc.toml", &[(goal, 2.67, 2)]);
+    figures("grub/wrong_model_mrac_input.toml", &[(goal, 3.51, 2)]);
+    figures("grub/rls.toml", &[("inertia_estimate_kg_m2", 0.107, 3)]);
+}
+
+#[test]
+fn the_king_louie_experiments_give_the_readme_figures() {
+    let l = |n: usize, m: &str| format!("link{n}.{m}");
+    let rows: [(&str, [f64; 3], [f64; 3]); 6] = [
+        (
+            "king_louie/steps_paper_nominal_0lb.toml",
+            [5.33, 4.06, 5.43],
+            [0.11, 0.04, 0.04],
+        ),
+        (
+            "king_louie/steps_nominal_0lb.toml",
+            [6.40, 4.36, 5.45],
+            [0.15, 0.06, 0.06],
+        ),
+        (
+            "king_louie/steps_mrac_mpc_0lb.toml",
+            [5.75, 4.74, 6.31],
+            [0.15, 0.41, 0.51],
+        ),
+        (
+            "king_louie/steps_paper_nominal_3lb.toml",
+            [35.76, 18.14, 8.38],
+            [35.41, 17.58, 6.33],
+        ),
+        (
+            "king_louie/steps_nominal_3lb.toml",
+            [7.46, 4.87, 5.50],
+            [0.58, 0.24, 0.11],
+        ),
+        (
+            "king_louie/steps_mrac_mpc_3lb.toml",
+            [42.69, 20.29, 8.90],
+            [28.58, 19.61, 3.39],
+        ),
+    ];
+    for (name, rms, goal) in rows {
+        let keys: Vec<(String, f64)> = (0..3)
+            .flat_map(|k| {
+                [
+                    (l(k + 2, "rms_error_rad"), rms[k]),
+                    (l(k + 2, "goal_error_rad"), goal[k]),
+                ]
+            })
+            .collect();
+        let expected: Vec<(&str, f64, usize)> =
+            keys.iter().map(|(k, v)| (k.as_str(), *v, 2)).collect();
+        figures(name, &expected);
+    }
+    // Pick-and-place, q_goal error.
+    for (name, goal, digits) in [
+        (
+            "king_louie/pick_place_paper_nominal.toml",
+            [12.92, 6.43, 2.35],
+            2,
+        ),
+        ("king_louie/pick_place_nominal.toml", [0.42, 0.13, 0.06], 2),
+        (
+            "king_louie/pick_place_mrac_mpc.toml",
+            [13.32, 5.36, 2.65],
+            2,
+        ),
+    ] {
+        let keys: Vec<String> = (2..5).map(|n| l(n, "goal_error_rad")).collect();
+        let expected: Vec<(&str, f64, usize)> = keys
+            .iter()
+            .zip(goal)
+            .map(|(k, v)| (k.as_str(), v, digits))
+            .collect();
+        figures(name, &expected);
+    }
+}
+
+#[test]
+fn the_carr_experiments_give_the_readme_table4() {
+    let rows: [(&str, f64, f64, f64); 8] = [
+        ("carr/x_axis_pid.toml", 0.0067, 0.0005, 1.1),
+        ("carr/x_axis_ilc.toml", 0.690, 0.0064, 599.0),
+        ("carr/x_axis_mpc_single.toml", 0.0033, 0.0005, 0.9),
+        ("carr/x_axis_mpc_dual.toml", 0.0033, 0.0005, 0.9),
+        ("carr/x_and_y_pid.toml", 0.0035, 0.0058, 1.6),
+        ("carr/x_and_y_mpc_single.toml", 0.0017, 0.0008, 1.6),
+        ("carr/rapid_x_pid.toml", 0.0068, 0.0057, 2.8),
+        ("carr/rapid_x_mpc_single.toml", 0.0033, 0.0008, 1.5),
+    ];
+    for (name, rx, ry, os) in rows {
+        let digits = if rx >= 0.1 { 3 } else { 4 };
+        let os_digits = if os >= 100.0 { 0 } else { 1 };
+        figures(
+            name,
+            &[
+                ("rmse_x_rad", rx, digits),
+                ("rmse_y_rad", ry, 4),
+                ("overshoot_x_pct", os, os_digits),
+            ],
+        );
+    }
+    figures(
+        "carr/x_axis_pid_paper_gains.toml",
+        &[("rmse_x_rad", 2.08, 2)],
+    );
+}
