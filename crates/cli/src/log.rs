@@ -59,6 +59,8 @@ struct ChannelInfo {
     id: u16,
     topic: String,
     fields: Vec<String>,
+    /// `"name":` of every field, JSON-quoted once when the channel is added.
+    keys: Vec<String>,
     sequence: u32,
 }
 
@@ -84,6 +86,10 @@ impl McapLog {
         let file = File::create(&path).map_err(io)?;
         let writer = mcap::WriteOptions::new()
             .profile("")
+            // zstd at level 1: a fifth of the JSON's size, at a fraction of the default
+            // level's time (the log is written while the run goes).
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_level(1)
             .library(format!("softctl {}", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))
             .map_err(|source| LogError::Mcap {
@@ -139,6 +145,10 @@ impl McapLog {
             id,
             topic: topic.to_string(),
             fields: fields.iter().map(|(n, _)| (*n).to_string()).collect(),
+            keys: fields
+                .iter()
+                .map(|(n, _)| format!("{}:", serde_json::Value::from(*n)))
+                .collect(),
             sequence: 0,
         });
         Ok(Channel(self.channels.len() - 1))
@@ -158,15 +168,16 @@ impl McapLog {
         }
         self.buffer.clear();
         self.buffer.push('{');
-        for (k, (name, v)) in info.fields.iter().zip(values).enumerate() {
+        for (k, (key, v)) in info.keys.iter().zip(values).enumerate() {
             if k > 0 {
                 self.buffer.push(',');
             }
-            // Field names are the caller's identifiers; Debug quotes and escapes them.
+            self.buffer.push_str(key);
+            // Debug formatting of f64 is the shortest string that reads back exactly.
             if v.is_finite() {
-                let _ = write!(self.buffer, "{name:?}:{v:?}");
+                let _ = write!(self.buffer, "{v:?}");
             } else {
-                let _ = write!(self.buffer, "{name:?}:null");
+                self.buffer.push_str("null");
             }
         }
         self.buffer.push('}');

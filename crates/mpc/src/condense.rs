@@ -228,25 +228,73 @@ impl<
         }
     }
 
+    /// Adds the `NU × NU` block `blk` at block row `jj`, block column `ii`.
+    #[inline]
+    fn add_block(&mut self, jj: usize, ii: usize, blk: &SMatrix<f64, NU, NU>) {
+        for a in 0..NU {
+            for b in 0..NU {
+                self.qp.h[jj * NU + a][ii * NU + b] += blk[(a, b)];
+            }
+        }
+    }
+
+    /// `H`'s output part, block `(jj, ii)` for `jj ≤ ii`:
+    /// `Σ_{k = ii}^{N−1} Γ_{k+1, jj}ᵀ Q_k Γ_{k+1, ii}`, with `Q_{N−1}` the terminal weight.
+    ///
+    /// For two free moves the terms depend on `k` only through `p = k − ii` and the lag
+    /// `d = ii − jj` (`G_{p+d}ᵀ Q G_p`), so every block of one lag is a prefix of the
+    /// same running sum over `p`, closed by its terminal term: `O(N_u · N)` products
+    /// instead of `O(N · N_u²)`. Each block's terms are still added in the order of
+    /// `k`, so the result is the same to the last bit as summing block by block.
+    fn build_output_hessian(&mut self) {
+        let nc = self.nc;
+        let (q, qt) = (self.q, self.q_terminal);
+        // Q G_p and Q_N G_p once (the same products every block would form).
+        let mut qg = [SMatrix::<f64, NY, NU>::zeros(); N];
+        let mut qtg = [SMatrix::<f64, NY, NU>::zeros(); N];
+        for p in 0..N {
+            qg[p] = q * self.markov[p];
+            qtg[p] = qt * self.markov[p];
+        }
+        // Free moves jj ≤ ii < nc − 1, lag d = ii − jj.
+        for d in 0..nc.saturating_sub(1) {
+            let mut sum = SMatrix::<f64, NU, NU>::zeros();
+            for p in 0..N - d {
+                // The block whose last (terminal) term is this p: ii = N − 1 − p.
+                let ii = N - 1 - p;
+                if ii >= d && ii + 1 < nc {
+                    let blk = sum + self.markov[p + d].transpose() * qtg[p];
+                    self.add_block(ii - d, ii, &blk);
+                }
+                sum += self.markov[p + d].transpose() * qg[p];
+            }
+        }
+        // The last (held) move's column: Γ_{k+1, nc−1} = Σ_{i ≤ k−nc+1} G_i.
+        let ii = nc - 1;
+        for p in 0..N - ii {
+            let w = if p + ii + 1 == N { &qt } else { &q };
+            qg[p] = w * self.markov_sum[p];
+        }
+        for jj in 0..nc {
+            let mut blk = SMatrix::<f64, NU, NU>::zeros();
+            for p in 0..N - ii {
+                let left = if jj == ii {
+                    &self.markov_sum[p]
+                } else {
+                    &self.markov[p + ii - jj]
+                };
+                blk += left.transpose() * qg[p];
+            }
+            self.add_block(jj, ii, &blk);
+        }
+    }
+
     fn build_hessian(&mut self) {
         let (n, nc) = (self.qp.n, self.nc);
         for row in self.qp.h.iter_mut().take(n) {
             row[..n].fill(0.0);
         }
-        for kk in 0..N {
-            let q = *self.q_at(kk);
-            for ii in 0..nc.min(kk + 1) {
-                let qg = q * self.gamma(kk, ii).expect("ii ≤ kk");
-                for jj in 0..=ii {
-                    let blk = self.gamma(kk, jj).expect("jj ≤ kk").transpose() * qg;
-                    for a in 0..NU {
-                        for b in 0..NU {
-                            self.qp.h[jj * NU + a][ii * NU + b] += blk[(a, b)];
-                        }
-                    }
-                }
-            }
-        }
+        self.build_output_hessian();
         for jj in 0..nc {
             let last = jj + 1 == nc;
             let r_mult = if last { (N - nc + 1) as f64 } else { 1.0 };
@@ -450,5 +498,81 @@ impl<
             y += self.gamma(kk, jj).expect("jj ≤ kk") * u;
         }
         y.component_mul(&self.scaling.output)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::testutil::Rng;
+
+    /// `H`'s output part summed block by block over `k`, the definition.
+    fn output_hessian_by_blocks<
+        const NX: usize,
+        const NU: usize,
+        const NY: usize,
+        const N: usize,
+        const NZ: usize,
+        const NM: usize,
+    >(
+        c: &Condensed<NX, NU, NY, N, NZ, NM>,
+    ) -> [[f64; NZ]; NZ] {
+        let mut h = [[0.0; NZ]; NZ];
+        for kk in 0..N {
+            let q = *c.q_at(kk);
+            for ii in 0..c.nc.min(kk + 1) {
+                let qg = q * c.gamma(kk, ii).unwrap();
+                for jj in 0..=ii {
+                    let blk = c.gamma(kk, jj).unwrap().transpose() * qg;
+                    for a in 0..NU {
+                        for b in 0..NU {
+                            h[jj * NU + a][ii * NU + b] += blk[(a, b)];
+                        }
+                    }
+                }
+            }
+        }
+        h
+    }
+
+    #[test]
+    fn the_lag_sums_give_the_block_by_block_hessian_to_the_bit() {
+        let mut rng = Rng(7);
+        for nc in [1, 2, 5, 12] {
+            let model = LinearModel::<3, 2, 2> {
+                a: SMatrix::from_fn(|_, _| rng.uniform(-0.6, 0.6)),
+                b: SMatrix::from_fn(|_, _| rng.uniform(-1.0, 1.0)),
+                c: SMatrix::from_fn(|_, _| rng.uniform(-1.0, 1.0)),
+            };
+            let weights = Weights {
+                q: SMatrix::from_fn(|i, j| if i == j { 2.0 } else { 0.3 }),
+                q_terminal: Some(SMatrix::from_diagonal_element(7.0)),
+                r: SMatrix::from_diagonal_element(0.5),
+                r_delta: SMatrix::from_diagonal_element(0.2),
+            };
+            let c: Condensed<3, 2, 2, 12, 24, 0> = Condensed::new(
+                &model,
+                &weights,
+                &Limits::default(),
+                &Scaling::default(),
+                nc,
+            )
+            .unwrap();
+            let reference = output_hessian_by_blocks(&c);
+            let mut fresh = c.clone();
+            for row in fresh.qp.h.iter_mut() {
+                row.fill(0.0);
+            }
+            fresh.build_output_hessian();
+            for i in 0..2 * nc {
+                for j in i..2 * nc {
+                    assert_eq!(
+                        fresh.qp.h[i][j].to_bits(),
+                        reference[i][j].to_bits(),
+                        "nc {nc}, ({i}, {j})"
+                    );
+                }
+            }
+        }
     }
 }
