@@ -433,6 +433,20 @@ fn print_run(out: &RunOutput, with_trajectory: bool) {
                 os(m("overshoot_y_pct")),
                 m("solver_failures")
             );
+            let p = |n: &str| [1, 2, 3].map(|k| m(&format!("{n}_p{k}")));
+            let (s, u, l) = (p("single"), p("upper"), p("lower"));
+            say!(
+                "  Eq 8 models [P1, P2, P3]: single {:.2} {:.2} {:.1}, upper {:.2} {:.2} {:.1}, lower {:.2} {:.2} {:.1}",
+                s[0], s[1], s[2], u[0], u[1], u[2], l[0], l[1], l[2]
+            );
+            if let Some(fit) = out.metrics.get("fit_single_rmse") {
+                say!(
+                    "  fit RMSE single {fit:.3}, upper {:.3}, lower {:.3} (signal RMS {:.2})",
+                    m("fit_upper_rmse"),
+                    m("fit_lower_rmse"),
+                    m("fit_signal_rms")
+                );
+            }
         }
     }
     if let Some(p) = &out.log {

@@ -75,7 +75,7 @@ pub struct Prepared {
     stack: Box<CarrStack<Vec<f64>>>,
     controller: &'static str,
     /// The Eq 8 models the controllers were built from.
-    pub models: CarrModels,
+    pub models: ModelsUsed,
     reference: Sine<2>,
     timing: Timing,
     noise: f64,
@@ -109,11 +109,24 @@ pub fn display_name(kind: ControllerKind) -> &'static str {
     }
 }
 
+/// The Eq 8 models a CARR run used, with the identification's fit where they were
+/// identified.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ModelsUsed {
+    /// The models.
+    pub models: CarrModels,
+    /// Mean RMSE over the muscles of the single, upper and lower fits (scaled length
+    /// units), and the RMS of the recorded signal around the operating point; `None`
+    /// for models that were not identified here.
+    pub fit: Option<([f64; 3], f64)>,
+}
+
 /// Identifications already run in this process, by truth plant and swarm (a Table 4
 /// set identifies once, as the paper did).
-static IDENTIFIED: Mutex<Vec<(String, CarrModels)>> = Mutex::new(Vec::new());
+static IDENTIFIED: Mutex<Vec<(String, ModelsUsed)>> = Mutex::new(Vec::new());
 
-fn models(file: &ScenarioFile, truth: &Carr) -> Result<CarrModels, RunError> {
+fn models(file: &ScenarioFile, truth: &Carr) -> Result<ModelsUsed, RunError> {
+    let given = |models| ModelsUsed { models, fit: None };
     let loc = |e: FieldError| RunError::from(file.locate(e));
     let section = file.scenario.controller.models.clone().unwrap_or_default();
     let check = |key: &str, p: [f64; 3]| -> Check<PamLinear> {
@@ -138,11 +151,11 @@ fn models(file: &ScenarioFile, truth: &Carr) -> Result<CarrModels, RunError> {
                     })?,
                 )
             };
-            Ok(CarrModels {
+            Ok(given(CarrModels {
                 single: get("controller.models.single", section.single).map_err(loc)?,
                 upper: get("controller.models.upper", section.upper).map_err(loc)?,
                 lower: get("controller.models.lower", section.lower).map_err(loc)?,
-            })
+            }))
         }
         source => {
             for (present, key) in [
@@ -153,7 +166,7 @@ fn models(file: &ScenarioFile, truth: &Carr) -> Result<CarrModels, RunError> {
                 unused(present, key, "unless source = \"given\"").map_err(loc)?;
             }
             if source == ModelSource::Table2 {
-                return Ok(CarrModels::TABLE2);
+                return Ok(given(CarrModels::TABLE2));
             }
             let setup = IdentificationSetup {
                 budget: match section.budget.unwrap_or_default() {
@@ -173,9 +186,24 @@ fn models(file: &ScenarioFile, truth: &Carr) -> Result<CarrModels, RunError> {
             {
                 return Ok(m);
             }
-            let m = identify(truth, &setup)
-                .map_err(|e| RunError::Runtime(format!("{}: {e}", file.file_name())))?
-                .models();
+            let id = identify(truth, &setup)
+                .map_err(|e| RunError::Runtime(format!("{}: {e}", file.file_name())))?;
+            let mean = |r: &[f64; MUSCLES]| {
+                let v: Vec<f64> = r.iter().copied().filter(|v| v.is_finite()).collect();
+                v.iter().sum::<f64>() / v.len() as f64
+            };
+            let signal = id.data.signal_rms();
+            let m = ModelsUsed {
+                models: id.models(),
+                fit: Some((
+                    [
+                        mean(&id.single.rmse),
+                        mean(&id.upper.rmse),
+                        mean(&id.lower.rmse),
+                    ],
+                    mean(&signal),
+                )),
+            };
             if let Ok(mut c) = IDENTIFIED.lock() {
                 c.push((key, m));
             }
@@ -316,7 +344,8 @@ pub fn prepare(file: &ScenarioFile) -> Result<Prepared, RunError> {
         Ok(())
     })()
     .map_err(loc)?;
-    let models = models(file, &plant)?;
+    let used = models(file, &plant)?;
+    let models = used.models;
     let control = (|| -> Check<MuscleControl> {
         Ok(match kind {
             ControllerKind::Pid => {
@@ -415,7 +444,7 @@ pub fn prepare(file: &ScenarioFile) -> Result<Prepared, RunError> {
         x0,
         stack: Box::new(stack),
         controller: display_name(kind),
-        models,
+        models: used,
         reference: Sine::new([ax, ay], [fx, fy]),
         timing: Timing {
             dt_control: dt,
@@ -495,7 +524,7 @@ pub fn run(
         timing,
         noise,
         metrics_start,
-        models: _,
+        models,
     } = prepared;
     let log = log_path(file, options);
     let topics = topics();
@@ -519,12 +548,34 @@ pub fn run(
         name: file.name().to_string(),
         robot: file.scenario.robot,
         controller,
-        metrics: metrics(&memory, metrics_start, failures),
+        metrics: {
+            let mut m = metrics(&memory, metrics_start, failures);
+            model_metrics(&mut m, &models);
+            m
+        },
         memory,
         log,
         theta: Vec::new(),
         dt_control: timing.dt_control,
     })
+}
+
+/// The models as metrics: `single_p1` … `lower_p3`, and where they were identified
+/// `fit_single_rmse`, `fit_upper_rmse`, `fit_lower_rmse` (mean over the muscles each
+/// was fitted to) and `fit_signal_rms`.
+pub fn model_metrics(out: &mut Metrics, used: &ModelsUsed) {
+    let m = &used.models;
+    for (name, model) in [("single", m.single), ("upper", m.upper), ("lower", m.lower)] {
+        for (k, p) in model.to_array().iter().enumerate() {
+            out.push(format!("{name}_p{}", k + 1), *p);
+        }
+    }
+    if let Some((rmse, signal)) = used.fit {
+        out.push("fit_single_rmse", rmse[0]);
+        out.push("fit_upper_rmse", rmse[1]);
+        out.push("fit_lower_rmse", rmse[2]);
+        out.push("fit_signal_rms", signal);
+    }
 }
 
 /// Table 4's metrics per axis over the ticks from `start` s on, on the measured
