@@ -11,6 +11,9 @@
 //! Paper B (Table 4), per axis: RMSE, peak error `max |s − y|` and percentage overshoot
 //! `100 (max y − max s) / max s` (undefined for an axis held at 0).
 //!
+//! [`grub`], [`king_louie`] and [`carr`] compute a run's metrics from its
+//! [`Memory`] sink, so a log read back gives the same figures.
+//!
 //! All functions take samples at a fixed rate; angles in whatever unit the caller
 //! passes (the printed tables use degrees for paper A).
 
@@ -105,6 +108,157 @@ pub fn step_metrics(q_goal: &[f64], q: &[f64], dt: f64) -> StepMetrics {
         rise_time: mean(&rises),
         steps: goal_errors.len(),
     }
+}
+
+// ---------------------------------------------------------------------------------
+// The papers' metrics of a run, from what its sink saw
+// ---------------------------------------------------------------------------------
+
+use crate::engine::{self, Memory};
+use softctl_adapt::stacks::king_louie::LINKS;
+
+/// A run's metrics: named numbers in a fixed order (angles in rad, times in s).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Metrics(pub Vec<(String, f64)>);
+
+impl Metrics {
+    /// The value named `name`.
+    pub fn get(&self, name: &str) -> Option<f64> {
+        self.0.iter().find(|(n, _)| n == name).map(|(_, v)| *v)
+    }
+
+    /// Appends `name = value`.
+    pub fn push(&mut self, name: impl Into<String>, value: f64) {
+        self.0.push((name.into(), value));
+    }
+}
+
+/// Paper A's metrics from what the sink saw: `rms_error_rad`, `goal_error_rad`,
+/// `rise_time_s`, `steps`, `solver_failures`, and with the RLS estimate
+/// `inertia_estimate_kg_m2` (at the end), `inertia_truth_kg_m2` and
+/// `inertia_settling_s` (±5 % from the first step on; NaN if never).
+pub fn grub(memory: &Memory, dt: f64, start: f64, failures: usize, true_inertia: f64) -> Metrics {
+    let from = memory
+        .t()
+        .iter()
+        .position(|t| *t >= start - 1e-9)
+        .unwrap_or(0);
+    let goal = memory
+        .column(engine::REFERENCE, "q_goal_rad")
+        .unwrap_or_default();
+    let q = memory.column(engine::STATE, "q_rad").unwrap_or_default();
+    let m = step_metrics(&goal[from.min(goal.len())..], &q[from.min(q.len())..], dt);
+    let mut out = Metrics::default();
+    out.push("rms_error_rad", m.rms);
+    out.push("goal_error_rad", m.goal_error);
+    out.push("rise_time_s", m.rise_time);
+    out.push("steps", m.steps as f64);
+    out.push("solver_failures", failures as f64);
+    let estimate = memory
+        .column(engine::CONTROLLER, "inertia_estimate_kg_m2")
+        .unwrap_or_default();
+    if estimate.last().is_some_and(|e| e.is_finite()) {
+        out.push("inertia_estimate_kg_m2", *estimate.last().unwrap());
+        out.push("inertia_truth_kg_m2", true_inertia);
+        out.push(
+            "inertia_settling_s",
+            settling_time(memory.t(), &goal, &estimate, true_inertia, 0.05).unwrap_or(f64::NAN),
+        );
+    }
+    out
+}
+
+/// Seconds after the first step command until `estimate` stays within `band` (0.05 =
+/// ±5 %) of `truth` for the rest of the run (paper A: 0.4 s for ±5 %).
+pub fn settling_time(
+    t: &[f64],
+    goal: &[f64],
+    estimate: &[f64],
+    truth: f64,
+    band: f64,
+) -> Option<f64> {
+    let first_step = (1..goal.len()).find(|&k| goal[k] != goal[k - 1])?;
+    let outside = |k: usize| {
+        let e = estimate[k];
+        !(e.is_finite() && (e - truth).abs() <= band * truth)
+    };
+    if outside(t.len() - 1) {
+        return None;
+    }
+    let last_out = (first_step..t.len()).rev().find(|&k| outside(k));
+    let settled = last_out.map_or(first_step, |k| k + 1);
+    Some(t[settled] - t[first_step])
+}
+/// Paper A's metrics of links 2–4 (`link2.rms_error_rad`, `link2.goal_error_rad`,
+/// `link2.rise_time_s`, `link2.steps`, … `link4.…`), `solver_failures` (ticks) and
+/// `joint_solver_failures` (joint solves).
+pub fn king_louie(memory: &Memory, dt: f64, start: f64, failures: usize) -> Metrics {
+    let from = memory
+        .t()
+        .iter()
+        .position(|t| *t >= start - 1e-9)
+        .unwrap_or(0);
+    let mut out = Metrics::default();
+    for &j in LINKS.iter() {
+        let n = j + 1;
+        let goal = memory
+            .column(engine::REFERENCE, &format!("q_goal{n}_rad"))
+            .unwrap_or_default();
+        let q = memory
+            .column(engine::STATE, &format!("q{n}_rad"))
+            .unwrap_or_default();
+        let k = from.min(goal.len());
+        let m = step_metrics(&goal[k..], &q[k..], dt);
+        out.push(format!("link{n}.rms_error_rad"), m.rms);
+        out.push(format!("link{n}.goal_error_rad"), m.goal_error);
+        out.push(format!("link{n}.rise_time_s"), m.rise_time);
+        out.push(format!("link{n}.steps"), m.steps as f64);
+    }
+    out.push("solver_failures", failures as f64);
+    let joint: f64 = memory
+        .column(engine::CONTROLLER, "solver_failures_count")
+        .unwrap_or_default()
+        .iter()
+        .sum();
+    out.push("joint_solver_failures", joint);
+    out
+}
+/// Table 4's metrics per axis over the ticks from `start` s on, on the measured
+/// angles: `rmse_x_rad`, `rmse_y_rad`, `peak_x_rad`, `peak_y_rad`, `overshoot_x_pct`,
+/// `overshoot_y_pct` (NaN: N/A, an axis held at 0), and `solver_failures`.
+pub fn carr(memory: &Memory, start: f64, failures: usize) -> Metrics {
+    let k0 = memory
+        .t()
+        .iter()
+        .position(|t| *t >= start - 1e-9)
+        .unwrap_or(memory.len());
+    let mut out = Metrics::default();
+    let axes = ["x", "y"];
+    let mut rows = Vec::new();
+    for a in axes {
+        let field = format!("theta_{a}_rad");
+        let s = memory.column(engine::REFERENCE, &field).unwrap_or_default();
+        let y = memory
+            .column(engine::MEASUREMENT, &field)
+            .unwrap_or_default();
+        let k = k0.min(s.len());
+        rows.push((
+            rms_error(&s[k..], &y[k..]),
+            peak_error(&s[k..], &y[k..]),
+            overshoot_percent(&s[k..], &y[k..]).unwrap_or(f64::NAN),
+        ));
+    }
+    for (a, r) in axes.iter().zip(&rows) {
+        out.push(format!("rmse_{a}_rad"), r.0);
+    }
+    for (a, r) in axes.iter().zip(&rows) {
+        out.push(format!("peak_{a}_rad"), r.1);
+    }
+    for (a, r) in axes.iter().zip(&rows) {
+        out.push(format!("overshoot_{a}_pct"), r.2);
+    }
+    out.push("solver_failures", failures as f64);
+    out
 }
 
 #[cfg(test)]

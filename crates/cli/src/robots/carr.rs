@@ -50,7 +50,6 @@ use super::{
 };
 use crate::engine::{self, Timing, Topic};
 use crate::identification::{identify, CarrModels, IdentificationSetup, SwarmBudget};
-use crate::metrics::{overshoot_percent, peak_error, rms_error};
 use crate::scenario::{
     Budget, ControllerKind, Experiment, FieldError, ModelSource, ReferenceKind, ScenarioFile,
 };
@@ -549,7 +548,7 @@ pub fn run(
         robot: file.scenario.robot,
         controller,
         metrics: {
-            let mut m = metrics(&memory, metrics_start, failures);
+            let mut m = crate::metrics::carr(&memory, metrics_start, failures);
             model_metrics(&mut m, &models);
             m
         },
@@ -576,42 +575,4 @@ pub fn model_metrics(out: &mut Metrics, used: &ModelsUsed) {
         out.push("fit_lower_rmse", rmse[2]);
         out.push("fit_signal_rms", signal);
     }
-}
-
-/// Table 4's metrics per axis over the ticks from `start` s on, on the measured
-/// angles: `rmse_x_rad`, `rmse_y_rad`, `peak_x_rad`, `peak_y_rad`, `overshoot_x_pct`,
-/// `overshoot_y_pct` (NaN: N/A, an axis held at 0), and `solver_failures`.
-pub fn metrics(memory: &engine::Memory, start: f64, failures: usize) -> Metrics {
-    let k0 = memory
-        .t()
-        .iter()
-        .position(|t| *t >= start - 1e-9)
-        .unwrap_or(memory.len());
-    let mut out = Metrics::default();
-    let axes = ["x", "y"];
-    let mut rows = Vec::new();
-    for a in axes {
-        let field = format!("theta_{a}_rad");
-        let s = memory.column(engine::REFERENCE, &field).unwrap_or_default();
-        let y = memory
-            .column(engine::MEASUREMENT, &field)
-            .unwrap_or_default();
-        let k = k0.min(s.len());
-        rows.push((
-            rms_error(&s[k..], &y[k..]),
-            peak_error(&s[k..], &y[k..]),
-            overshoot_percent(&s[k..], &y[k..]).unwrap_or(f64::NAN),
-        ));
-    }
-    for (a, r) in axes.iter().zip(&rows) {
-        out.push(format!("rmse_{a}_rad"), r.0);
-    }
-    for (a, r) in axes.iter().zip(&rows) {
-        out.push(format!("peak_{a}_rad"), r.1);
-    }
-    for (a, r) in axes.iter().zip(&rows) {
-        out.push(format!("overshoot_{a}_pct"), r.2);
-    }
-    out.push("solver_failures", failures as f64);
-    out
 }

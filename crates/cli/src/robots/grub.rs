@@ -14,11 +14,10 @@
 
 use super::{
     duration, events, finite, gain_matrix, joint_waveform, log_path, non_negative, payload,
-    positive, rates, sink_and_run, theta0, theta_rows, unused, write_theta, Check, Metrics,
-    RunError, RunOptions, RunOutput, Waveform,
+    positive, rates, sink_and_run, theta0, theta_rows, unused, write_theta, Check, RunError,
+    RunOptions, RunOutput, Waveform,
 };
 use crate::engine::{self, Event, Timing, Topic};
-use crate::metrics::step_metrics;
 use crate::scenario::{ControllerKind, FieldError, ScenarioFile};
 use nalgebra::{Vector3, Vector4};
 use softctl_adapt::mrac::{MracSettings, OmegaPath};
@@ -511,7 +510,7 @@ pub fn run(
     if let Some(t) = &theta {
         write_theta(file, options, t)?;
     }
-    let metrics = metrics(
+    let metrics = crate::metrics::grub(
         &memory,
         timing.dt_control,
         metrics_start,
@@ -528,67 +527,4 @@ pub fn run(
         theta: theta.map(|t| theta_rows(&t)).unwrap_or_default(),
         dt_control: timing.dt_control,
     })
-}
-
-/// Paper A's metrics from what the sink saw: `rms_error_rad`, `goal_error_rad`,
-/// `rise_time_s`, `steps`, `solver_failures`, and with the RLS estimate
-/// `inertia_estimate_kg_m2` (at the end), `inertia_truth_kg_m2` and
-/// `inertia_settling_s` (±5 % from the first step on; NaN if never).
-pub fn metrics(
-    memory: &engine::Memory,
-    dt: f64,
-    start: f64,
-    failures: usize,
-    true_inertia: f64,
-) -> Metrics {
-    let from = memory
-        .t()
-        .iter()
-        .position(|t| *t >= start - 1e-9)
-        .unwrap_or(0);
-    let goal = memory
-        .column(engine::REFERENCE, "q_goal_rad")
-        .unwrap_or_default();
-    let q = memory.column(engine::STATE, "q_rad").unwrap_or_default();
-    let m = step_metrics(&goal[from.min(goal.len())..], &q[from.min(q.len())..], dt);
-    let mut out = Metrics::default();
-    out.push("rms_error_rad", m.rms);
-    out.push("goal_error_rad", m.goal_error);
-    out.push("rise_time_s", m.rise_time);
-    out.push("steps", m.steps as f64);
-    out.push("solver_failures", failures as f64);
-    let estimate = memory
-        .column(engine::CONTROLLER, "inertia_estimate_kg_m2")
-        .unwrap_or_default();
-    if estimate.last().is_some_and(|e| e.is_finite()) {
-        out.push("inertia_estimate_kg_m2", *estimate.last().unwrap());
-        out.push("inertia_truth_kg_m2", true_inertia);
-        out.push(
-            "inertia_settling_s",
-            settling_time(memory.t(), &goal, &estimate, true_inertia, 0.05).unwrap_or(f64::NAN),
-        );
-    }
-    out
-}
-
-/// Seconds after the first step command until `estimate` stays within `band` (0.05 =
-/// ±5 %) of `truth` for the rest of the run (paper A: 0.4 s for ±5 %).
-pub fn settling_time(
-    t: &[f64],
-    goal: &[f64],
-    estimate: &[f64],
-    truth: f64,
-    band: f64,
-) -> Option<f64> {
-    let first_step = (1..goal.len()).find(|&k| goal[k] != goal[k - 1])?;
-    let outside = |k: usize| {
-        let e = estimate[k];
-        !(e.is_finite() && (e - truth).abs() <= band * truth)
-    };
-    if outside(t.len() - 1) {
-        return None;
-    }
-    let last_out = (first_step..t.len()).rev().find(|&k| outside(k));
-    let settled = last_out.map_or(first_step, |k| k + 1);
-    Some(t[settled] - t[first_step])
 }

@@ -76,11 +76,10 @@
 use super::grub::mrac_keys;
 use super::{
     duration, events, joint_waveform, log_path, non_negative, payload, positive, rates,
-    sink_and_run, theta0, theta_rows, unused, write_theta, Check, Metrics, RunError, RunOptions,
-    RunOutput, Waveform,
+    sink_and_run, theta0, theta_rows, unused, write_theta, Check, RunError, RunOptions, RunOutput,
+    Waveform,
 };
 use crate::engine::{self, Event, Timing, Topic};
-use crate::metrics::step_metrics;
 use crate::scenario::{ControllerKind, FieldError, ReferenceKind, ScenarioFile, Split};
 use nalgebra::SVector;
 use softctl_adapt::mrac::OmegaPath;
@@ -464,46 +463,10 @@ pub fn run(
         name: file.name().to_string(),
         robot: file.scenario.robot,
         controller,
-        metrics: metrics(&memory, timing.dt_control, metrics_start, failures),
+        metrics: crate::metrics::king_louie(&memory, timing.dt_control, metrics_start, failures),
         memory,
         log,
         theta: if mrac { theta_rows(&theta) } else { Vec::new() },
         dt_control: timing.dt_control,
     })
-}
-
-/// Paper A's metrics of links 2–4 (`link2.rms_error_rad`, `link2.goal_error_rad`,
-/// `link2.rise_time_s`, `link2.steps`, … `link4.…`), `solver_failures` (ticks) and
-/// `joint_solver_failures` (joint solves).
-pub fn metrics(memory: &engine::Memory, dt: f64, start: f64, failures: usize) -> Metrics {
-    let from = memory
-        .t()
-        .iter()
-        .position(|t| *t >= start - 1e-9)
-        .unwrap_or(0);
-    let mut out = Metrics::default();
-    for (l, &j) in LINKS.iter().enumerate() {
-        let n = j + 1;
-        let goal = memory
-            .column(engine::REFERENCE, &format!("q_goal{n}_rad"))
-            .unwrap_or_default();
-        let q = memory
-            .column(engine::STATE, &format!("q{n}_rad"))
-            .unwrap_or_default();
-        let k = from.min(goal.len());
-        let m = step_metrics(&goal[k..], &q[k..], dt);
-        let _ = l;
-        out.push(format!("link{n}.rms_error_rad"), m.rms);
-        out.push(format!("link{n}.goal_error_rad"), m.goal_error);
-        out.push(format!("link{n}.rise_time_s"), m.rise_time);
-        out.push(format!("link{n}.steps"), m.steps as f64);
-    }
-    out.push("solver_failures", failures as f64);
-    let joint: f64 = memory
-        .column(engine::CONTROLLER, "solver_failures_count")
-        .unwrap_or_default()
-        .iter()
-        .sum();
-    out.push("joint_solver_failures", joint);
-    out
 }

@@ -15,6 +15,7 @@ pub mod king_louie;
 
 use crate::engine::Memory;
 use crate::log::LogError;
+pub use crate::metrics::Metrics;
 use crate::scenario::{FieldError, Gain, RobotKind, ScenarioError, ScenarioFile};
 use std::path::PathBuf;
 
@@ -49,21 +50,6 @@ impl RunError {
             RunError::Scenario(_) => 2,
             _ => 1,
         }
-    }
-}
-
-/// A run's metrics: named numbers in a fixed order (angles in rad, times in s).
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct Metrics(pub Vec<(String, f64)>);
-
-impl Metrics {
-    /// The value named `name`.
-    pub fn get(&self, name: &str) -> Option<f64> {
-        self.0.iter().find(|(n, _)| n == name).map(|(_, v)| *v)
-    }
-
-    fn push(&mut self, name: impl Into<String>, value: f64) {
-        self.0.push((name.into(), value));
     }
 }
 
@@ -391,7 +377,8 @@ fn theta0<const J: usize, const L: usize>(
                 .into());
         }
         let path = file.resolve(path);
-        let inner = ScenarioFile::load(&path, &[])?;
+        let inner = ScenarioFile::load(&path, &[])
+            .map_err(|e| file.locate(FieldError::new(key, format!("θ₀ scenario: {e}"))))?;
         // A θ₀ run is deterministic: run each scenario once per process.
         let cached = THETA_RUNS.lock().ok().and_then(|c| {
             c.iter()
