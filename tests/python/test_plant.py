@@ -146,3 +146,11 @@ def test_a_wrong_scenario_is_a_value_error_naming_the_key():
     assert "plant.payload" in str(info.value)
     with pytest.raises(TypeError):
         softctl.run(42)
+
+
+def test_a_log_that_cannot_be_written_is_an_os_error(tmp_path):
+    import os
+    if os.path.exists("/dev/full"):
+        with pytest.raises(OSError) as info:
+            softctl.run_grub(goals_deg=[0, 10], hold_s=1.0, mcap_path="/dev/full")
+        assert "No space left on device" in str(info.value)

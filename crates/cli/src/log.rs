@@ -22,7 +22,7 @@ pub enum LogError {
         source: std::io::Error,
     },
     /// The MCAP layer refused a record or the file is not valid MCAP.
-    #[error("{path}: MCAP: {source}")]
+    #[error("{path}: MCAP: {}", chain(source))]
     Mcap {
         /// The file.
         path: PathBuf,
@@ -51,6 +51,21 @@ pub enum LogError {
     },
 }
 
+/// An error with its causes: `I/O error from writing: No space left on device`.
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut out = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        let text = c.to_string();
+        if !out.contains(&text) {
+            out.push_str(": ");
+            out.push_str(&text);
+        }
+        cause = c.source();
+    }
+    out
+}
+
 /// A channel of a [`McapLog`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Channel(usize);
@@ -64,16 +79,41 @@ struct ChannelInfo {
     sequence: u32,
 }
 
+/// The mcap writer, which must not be dropped once a write has failed: its `Drop`
+/// finishes the file and panics on the writer a failed chunk left behind. A failed
+/// writer is leaked instead (a few kilobytes, once, on an error path).
+type Writer = std::mem::ManuallyDrop<mcap::Writer<BufWriter<File>>>;
+
 /// An MCAP file being written.
+///
+/// The file is written under a temporary name beside its final one
+/// (`run.mcap.part`) and renamed by [`McapLog::finish`], so that a run that fails or is
+/// stopped never replaces a complete log with a broken one; what a killed run wrote
+/// stays readable in the `.part` file up to its last closed chunk. A path that exists
+/// and is not a regular file (`/dev/null`, a pipe) is written directly.
 pub struct McapLog {
     path: PathBuf,
-    writer: mcap::Writer<BufWriter<File>>,
+    temp: Option<PathBuf>,
+    writer: Option<Writer>,
+    failed: bool,
     channels: Vec<ChannelInfo>,
     buffer: String,
 }
 
+impl Drop for McapLog {
+    fn drop(&mut self) {
+        if let Some(w) = self.writer.take() {
+            if !self.failed {
+                drop(std::mem::ManuallyDrop::into_inner(w));
+            }
+        }
+    }
+}
+
 impl McapLog {
-    /// Creates (or truncates) the file at `path`, creating its parent folders.
+    /// Creates the file at `path` (under a temporary name until [`McapLog::finish`]),
+    /// creating its parent folders. An existing file at `path` is replaced only by a
+    /// finished log.
     pub fn create(path: impl AsRef<Path>) -> Result<Self, LogError> {
         let path = path.as_ref().to_path_buf();
         let io = |source| LogError::Io {
@@ -83,7 +123,13 @@ impl McapLog {
         if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
             std::fs::create_dir_all(parent).map_err(io)?;
         }
-        let file = File::create(&path).map_err(io)?;
+        let special = std::fs::metadata(&path).is_ok_and(|m| !m.is_file());
+        let temp = (!special).then(|| {
+            let mut name = path.file_name().unwrap_or_default().to_os_string();
+            name.push(".part");
+            path.with_file_name(name)
+        });
+        let file = File::create(temp.as_ref().unwrap_or(&path)).map_err(io)?;
         let writer = mcap::WriteOptions::new()
             .profile("")
             // zstd at level 1: a fifth of the JSON's size, at a fraction of the default
@@ -98,9 +144,30 @@ impl McapLog {
             })?;
         Ok(McapLog {
             path,
-            writer,
+            temp,
+            writer: Some(std::mem::ManuallyDrop::new(writer)),
+            failed: false,
             channels: Vec::new(),
             buffer: String::new(),
+        })
+    }
+
+    /// The writer, unless a write failed before.
+    fn writer(&mut self) -> Result<&mut mcap::Writer<BufWriter<File>>, LogError> {
+        match (self.failed, self.writer.as_mut()) {
+            (false, Some(w)) => Ok(w),
+            _ => Err(LogError::Io {
+                path: self.path.clone(),
+                source: std::io::Error::other("an earlier write to this log failed"),
+            }),
+        }
+    }
+
+    /// Marks the log failed on an error, so it is never written or finished again.
+    fn check<T>(&mut self, r: Result<T, mcap::McapError>) -> Result<T, LogError> {
+        r.map_err(|e| {
+            self.failed = true;
+            self.mcap_err(e)
         })
     }
 
@@ -133,14 +200,14 @@ impl McapLog {
             "type": "object",
             "properties": properties,
         });
-        let schema_id = self
-            .writer
-            .add_schema(schema_name, "jsonschema", schema.to_string().as_bytes())
-            .map_err(|e| self.mcap_err(e))?;
-        let id = self
-            .writer
-            .add_channel(schema_id, topic, "json", &BTreeMap::new())
-            .map_err(|e| self.mcap_err(e))?;
+        let r = self
+            .writer()?
+            .add_schema(schema_name, "jsonschema", schema.to_string().as_bytes());
+        let schema_id = self.check(r)?;
+        let r = self
+            .writer()?
+            .add_channel(schema_id, topic, "json", &BTreeMap::new());
+        let id = self.check(r)?;
         self.channels.push(ChannelInfo {
             id,
             topic: topic.to_string(),
@@ -189,22 +256,41 @@ impl McapLog {
             publish_time: log_time,
         };
         info.sequence = info.sequence.wrapping_add(1);
-        let result = self
-            .writer
-            .write_to_known_channel(&header, self.buffer.as_bytes());
-        result.map_err(|e| self.mcap_err(e))
+        let buffer = std::mem::take(&mut self.buffer);
+        let r = self
+            .writer()?
+            .write_to_known_channel(&header, buffer.as_bytes());
+        self.buffer = buffer;
+        self.check(r)
     }
 
     /// Closes the current chunk and writes it out, so that the file up to here survives
     /// the process being killed.
     pub fn flush(&mut self) -> Result<(), LogError> {
-        self.writer.flush().map_err(|e| self.mcap_err(e))
+        let r = self.writer()?.flush();
+        self.check(r)
     }
 
     /// Writes the summary and closes the file.
     pub fn finish(mut self) -> Result<PathBuf, LogError> {
-        self.writer.finish().map_err(|e| self.mcap_err(e))?;
-        Ok(self.path)
+        let r = self.writer()?.finish();
+        self.check(r)?;
+        // Flush the file buffer and close it before the rename.
+        if let Some(w) = self.writer.take() {
+            let inner = std::mem::ManuallyDrop::into_inner(w).into_inner();
+            let file = inner.into_inner().map_err(|e| LogError::Io {
+                path: self.path.clone(),
+                source: e.into_error(),
+            })?;
+            file.sync_all().ok();
+        }
+        if let Some(temp) = self.temp.take() {
+            std::fs::rename(&temp, &self.path).map_err(|source| LogError::Io {
+                path: self.path.clone(),
+                source,
+            })?;
+        }
+        Ok(self.path.clone())
     }
 }
 

@@ -251,3 +251,47 @@ fn urdf_prints_the_arm_and_rejects_a_bad_payload() {
         assert!(err.contains("--payload-lb"), "{err}");
     }
 }
+
+#[test]
+fn a_full_disk_is_an_error_not_a_panic() {
+    if !Path::new("/dev/full").exists() {
+        return;
+    }
+    let (code, _, err) = softctl(&["run", "grub/default", "--out", "/dev/full"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("No space left on device"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn a_rejected_run_leaves_an_existing_log_as_it_was() {
+    let dir = scratch("keep");
+    let log = dir.join("keep.mcap").display().to_string();
+    let (code, _, err) = softctl(&[
+        "run",
+        "grub/default",
+        "--out",
+        &log,
+        "--set",
+        "duration_s=2",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let before = std::fs::read(&log).unwrap();
+    let (code, _, err) = softctl(&[
+        "run",
+        "grub/default",
+        "--out",
+        &log,
+        "--set",
+        "plant.payload_lb=nan",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert_eq!(std::fs::read(&log).unwrap(), before, "the log was touched");
+    // A finished run leaves only its log, no temporary file.
+    let names: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(names, ["keep.mcap"]);
+    std::fs::remove_dir_all(dir).unwrap();
+}
