@@ -284,6 +284,10 @@ impl Sink for Tee<'_> {
     }
 }
 
+/// Set to stop every running loop at its next tick (the binary sets it on Ctrl-C):
+/// the loop closes its sink as at a normal end, so the log is complete and indexed.
+pub static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
 /// What the loop reports at its end.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Outcome<const NX: usize> {
@@ -291,6 +295,8 @@ pub struct Outcome<const NX: usize> {
     pub x: SVector<f64, NX>,
     /// Ticks whose status said a solve was not optimal.
     pub solver_failures: usize,
+    /// Ticks run: fewer than asked when [`STOP`] was set.
+    pub ticks: usize,
 }
 
 /// Runs `controller` against `plant` from `x0` (see the module docs). `topics` name the
@@ -320,7 +326,12 @@ where
     let mut next_event = 0;
     let mut failures = 0;
     let report_every = (timing.ticks / 100).max(1);
+    let mut ticks = 0;
     for k in 0..timing.ticks {
+        if STOP.load(std::sync::atomic::Ordering::Relaxed) {
+            break;
+        }
+        ticks = k + 1;
         let t = k as f64 * timing.dt_control;
         while next_event < events.len() && events[next_event].t <= t + 1e-9 {
             let e = events[next_event];
@@ -358,6 +369,7 @@ where
     Ok(Outcome {
         x,
         solver_failures: failures,
+        ticks,
     })
 }
 

@@ -94,6 +94,13 @@ impl From<RunError> for Failure {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // Ctrl-C: the runs stop at their next tick and close their logs; a second Ctrl-C
+    // ends the process at once.
+    let _ = ctrlc::set_handler(|| {
+        if softctl_cli::engine::STOP.swap(true, Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+    });
     let command = cli.command.unwrap_or(Command::Run {
         files: Vec::new(),
         out_dir: None,
@@ -192,6 +199,12 @@ fn real_main(command: Command) -> Result<(), Failure> {
                         first_error.get_or_insert(Failure::from(e));
                     }
                 }
+            }
+            if softctl_cli::engine::STOP.load(Ordering::SeqCst) {
+                return Err(Failure(
+                    130,
+                    "stopped by Ctrl-C (the logs hold the run up to the stop)".into(),
+                ));
             }
             match first_error {
                 Some(Failure(code, _)) => Err(Failure(code, "some runs failed (see above)".into())),

@@ -295,3 +295,65 @@ fn a_rejected_run_leaves_an_existing_log_as_it_was() {
     assert_eq!(names, ["keep.mcap"]);
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// Starts a 300 s King Louie run logging into `dir`, signals it with `signal` after
+/// 0.8 s and returns its exit code.
+fn interrupted_run(dir: &Path, signal: &str) -> i32 {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_softctl"))
+        .args(["run", "king_louie/pick_place_nominal", "-o"])
+        .arg(dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(800));
+    let _ = Command::new("kill")
+        .args([signal, &child.id().to_string()])
+        .status();
+    child.wait().unwrap().code().unwrap_or(-1)
+}
+
+#[test]
+fn ctrl_c_ends_a_run_with_a_complete_indexed_log() {
+    let dir = scratch("sigint");
+    let code = interrupted_run(&dir, "-INT");
+    let log = dir.join("pick_place_nominal.mcap");
+    let bytes = std::fs::read(&log).unwrap();
+    // Complete: the summary (with its chunk index) is there and every message reads.
+    let summary = mcap::Summary::read(&bytes)
+        .unwrap()
+        .expect("an indexed file");
+    let stats = summary.stats.expect("statistics");
+    let state = softctl_cli::log::read_topic(&log, "/king_louie/state").unwrap();
+    assert_eq!(stats.message_count, 5 * state.len() as u64);
+    if code == 130 {
+        assert!(state.len() < 30_000, "stopped early: {}", state.len());
+    } else {
+        assert_eq!(
+            (code, state.len()),
+            (0, 30_000),
+            "ran to its end before the signal"
+        );
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_killed_run_leaves_its_log_readable_up_to_the_last_closed_chunk() {
+    let dir = scratch("sigkill");
+    let code = interrupted_run(&dir, "-KILL");
+    if code == 0 {
+        return; // finished before the signal: nothing was cut
+    }
+    let bytes = std::fs::read(dir.join("pick_place_nominal.mcap.part")).unwrap();
+    let mut read = 0;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        match m {
+            Ok(_) => read += 1,
+            Err(_) => break,
+        }
+    }
+    // Chunks close once per simulated second: at least a second of every topic.
+    assert!(read >= 5 * 100, "only {read} messages recovered");
+    std::fs::remove_dir_all(dir).unwrap();
+}
