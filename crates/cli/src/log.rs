@@ -191,7 +191,9 @@ impl McapLog {
             .map(|(name, description)| {
                 (
                     (*name).to_string(),
-                    serde_json::json!({ "type": "number", "description": description }),
+                    // A value that is not available (NaN, e.g. an estimate that is off)
+                    // is written as null, so the schema says so.
+                    serde_json::json!({ "type": ["number", "null"], "description": description }),
                 )
             })
             .collect();
