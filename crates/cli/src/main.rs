@@ -462,6 +462,19 @@ fn print_run(out: &RunOutput, with_trajectory: bool) {
             }
         }
     }
+    if out.metrics.get("oscillating") == Some(1.0) {
+        let worst = out
+            .metrics
+            .0
+            .iter()
+            .filter(|(k, _)| k.contains("oscillation"))
+            .map(|(_, v)| *v)
+            .fold(0.0, f64::max);
+        say!(
+            "  warning: sustained oscillation (a limit cycle of ±{:.1}°): the loop does not settle",
+            rad_to_deg(worst)
+        );
+    }
     if let Some(p) = &out.log {
         say!(
             "  log: {} (open in Foxglove, or read with the mcap Python package)",

@@ -110,6 +110,82 @@ pub fn step_metrics(q_goal: &[f64], q: &[f64], dt: f64) -> StepMetrics {
     }
 }
 
+/// Smallest oscillation amplitude flagged, rad: ±2° (assumed: twenty times the
+/// simulated sensors' noise. The unstable inverted Grub wanders by up to ±0.7° under
+/// nominal MPC from that noise alone, which is not a limit cycle; the limit cycles
+/// seen on these robots are ±10° and more).
+pub const OSCILLATION_THRESHOLD: f64 = 2.0 * core::f64::consts::PI / 180.0;
+
+/// The amplitude of a sustained oscillation of the tracking error `goal − y` (rad),
+/// or 0 if there is none.
+///
+/// The run is cut into windows: each step's hold for a piecewise-constant goal, 10 s
+/// otherwise. In the second half of each window (at most its last 5 s, so that a
+/// step's transient is left out) the error's deviation from its own mean counts as an
+/// oscillation when it crosses zero, with hysteresis at half its amplitude, at least 4
+/// times (two full periods) and at least three times as often as a sine goal of
+/// `goal_frequency` Hz would make it. The largest such amplitude (half the peak to
+/// peak) over the windows is returned.
+pub fn oscillation_amplitude(dt: f64, goal: &[f64], y: &[f64], goal_frequency: f64) -> f64 {
+    let n = goal.len().min(y.len());
+    if n < 4 {
+        return 0.0;
+    }
+    let mut bounds = vec![0usize];
+    let changes = (1..n).filter(|&k| goal[k] != goal[k - 1]).count();
+    if changes * 100 < n {
+        bounds.extend((1..n).filter(|&k| goal[k] != goal[k - 1]));
+    } else {
+        let w = ((10.0 / dt).round() as usize).max(4);
+        bounds.extend((1..n).filter(|k| k % w == 0));
+    }
+    bounds.push(n);
+    let mut worst: f64 = 0.0;
+    for w in bounds.windows(2) {
+        let (start, end) = (w[0], w[1]);
+        let len = end - start;
+        let tail = (len / 2).min((5.0 / dt).round() as usize);
+        if tail < 4 {
+            continue;
+        }
+        let e: Vec<f64> = (end - tail..end).map(|k| goal[k] - y[k]).collect();
+        if !e.iter().all(|v| v.is_finite()) {
+            continue;
+        }
+        let mean = e.iter().sum::<f64>() / e.len() as f64;
+        let (lo, hi) = e
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(v - mean), hi.max(v - mean))
+            });
+        let amplitude = (hi - lo) / 2.0;
+        let band = amplitude / 2.0;
+        let mut side = 0i8;
+        let mut crossings = 0usize;
+        for v in &e {
+            let d = v - mean;
+            let s = if d > band {
+                1
+            } else if d < -band {
+                -1
+            } else {
+                0
+            };
+            if s != 0 && s != side {
+                if side != 0 {
+                    crossings += 1;
+                }
+                side = s;
+            }
+        }
+        let from_goal = 2.0 * goal_frequency * tail as f64 * dt;
+        if crossings >= 4 && crossings as f64 >= 3.0 * from_goal {
+            worst = worst.max(amplitude);
+        }
+    }
+    worst
+}
+
 // ---------------------------------------------------------------------------------
 // The papers' metrics of a run, from what its sink saw
 // ---------------------------------------------------------------------------------
@@ -153,6 +229,17 @@ pub fn grub(memory: &Memory, dt: f64, start: f64, failures: usize, true_inertia:
     out.push("goal_error_rad", m.goal_error);
     out.push("rise_time_s", m.rise_time);
     out.push("steps", m.steps as f64);
+    let osc = oscillation_amplitude(
+        dt,
+        &goal[from.min(goal.len())..],
+        &q[from.min(q.len())..],
+        0.0,
+    );
+    out.push("oscillation_rad", osc);
+    out.push(
+        "oscillating",
+        f64::from(u8::from(osc > OSCILLATION_THRESHOLD)),
+    );
     out.push("solver_failures", failures as f64);
     let estimate = memory
         .column(engine::CONTROLLER, "inertia_estimate_kg_m2")
@@ -192,13 +279,20 @@ pub fn settling_time(
 /// Paper A's metrics of links 2–4 (`link2.rms_error_rad`, `link2.goal_error_rad`,
 /// `link2.rise_time_s`, `link2.steps`, … `link4.…`), `solver_failures` (ticks) and
 /// `joint_solver_failures` (joint solves).
-pub fn king_louie(memory: &Memory, dt: f64, start: f64, failures: usize) -> Metrics {
+pub fn king_louie(
+    memory: &Memory,
+    dt: f64,
+    start: f64,
+    failures: usize,
+    goal_frequency: f64,
+) -> Metrics {
     let from = memory
         .t()
         .iter()
         .position(|t| *t >= start - 1e-9)
         .unwrap_or(0);
     let mut out = Metrics::default();
+    let mut worst: f64 = 0.0;
     for &j in LINKS.iter() {
         let n = j + 1;
         let goal = memory
@@ -213,7 +307,14 @@ pub fn king_louie(memory: &Memory, dt: f64, start: f64, failures: usize) -> Metr
         out.push(format!("link{n}.goal_error_rad"), m.goal_error);
         out.push(format!("link{n}.rise_time_s"), m.rise_time);
         out.push(format!("link{n}.steps"), m.steps as f64);
+        let osc = oscillation_amplitude(dt, &goal[k..], &q[k..], goal_frequency);
+        out.push(format!("link{n}.oscillation_rad"), osc);
+        worst = worst.max(osc);
     }
+    out.push(
+        "oscillating",
+        f64::from(u8::from(worst > OSCILLATION_THRESHOLD)),
+    );
     out.push("solver_failures", failures as f64);
     let joint: f64 = memory
         .column(engine::CONTROLLER, "solver_failures_count")
@@ -226,7 +327,7 @@ pub fn king_louie(memory: &Memory, dt: f64, start: f64, failures: usize) -> Metr
 /// Table 4's metrics per axis over the ticks from `start` s on, on the measured
 /// angles: `rmse_x_rad`, `rmse_y_rad`, `peak_x_rad`, `peak_y_rad`, `overshoot_x_pct`,
 /// `overshoot_y_pct` (NaN: N/A, an axis held at 0), and `solver_failures`.
-pub fn carr(memory: &Memory, start: f64, failures: usize) -> Metrics {
+pub fn carr(memory: &Memory, start: f64, failures: usize, goal_frequency: f64) -> Metrics {
     let k0 = memory
         .t()
         .iter()
@@ -235,6 +336,7 @@ pub fn carr(memory: &Memory, start: f64, failures: usize) -> Metrics {
     let mut out = Metrics::default();
     let axes = ["x", "y"];
     let mut rows = Vec::new();
+    let mut oscillations = Vec::new();
     for a in axes {
         let field = format!("theta_{a}_rad");
         let s = memory.column(engine::REFERENCE, &field).unwrap_or_default();
@@ -247,6 +349,9 @@ pub fn carr(memory: &Memory, start: f64, failures: usize) -> Metrics {
             peak_error(&s[k..], &y[k..]),
             overshoot_percent(&s[k..], &y[k..]).unwrap_or(f64::NAN),
         ));
+        let t = memory.t();
+        let dt = if t.len() > 1 { t[1] - t[0] } else { 1.0 };
+        oscillations.push(oscillation_amplitude(dt, &s[k..], &y[k..], goal_frequency));
     }
     for (a, r) in axes.iter().zip(&rows) {
         out.push(format!("rmse_{a}_rad"), r.0);
@@ -257,6 +362,14 @@ pub fn carr(memory: &Memory, start: f64, failures: usize) -> Metrics {
     for (a, r) in axes.iter().zip(&rows) {
         out.push(format!("overshoot_{a}_pct"), r.2);
     }
+    for (a, o) in axes.iter().zip(&oscillations) {
+        out.push(format!("oscillation_{a}_rad"), *o);
+    }
+    let worst = oscillations.iter().copied().fold(0.0, f64::max);
+    out.push(
+        "oscillating",
+        f64::from(u8::from(worst > OSCILLATION_THRESHOLD)),
+    );
     out.push("solver_failures", failures as f64);
     out
 }
@@ -308,6 +421,37 @@ mod tests {
             "{}",
             m.rise_time
         );
+    }
+
+    #[test]
+    fn a_limit_cycle_is_flagged_and_a_settled_step_or_a_tracked_sine_is_not() {
+        let dt = 0.01;
+        let n = 2000;
+        let goal: Vec<f64> = (0..n).map(|k| if k < n / 2 { 0.0 } else { 0.3 }).collect();
+        // Settles on each step with a decaying transient: no oscillation.
+        let settled: Vec<f64> = (0..n)
+            .map(|k| {
+                let (t0, g) = if k < n / 2 { (0, 0.0) } else { (n / 2, 0.3) };
+                let t = (k - t0) as f64 * dt;
+                g - g * (-2.0 * t).exp() * (3.0 * t).cos()
+            })
+            .collect();
+        assert_eq!(oscillation_amplitude(dt, &goal, &settled, 0.0), 0.0);
+        // A 0.5 Hz limit cycle of ±2° around the goal: flagged with its amplitude.
+        let a = 2f64.to_radians();
+        let cycling: Vec<f64> = (0..n)
+            .map(|k| goal[k] + a * (std::f64::consts::PI * k as f64 * dt).sin())
+            .collect();
+        let amp = oscillation_amplitude(dt, &goal, &cycling, 0.0);
+        assert!((amp - a).abs() < 0.02 * a, "{amp}");
+        // A 0.05 Hz sine tracked with a small lag: its error is at the goal's frequency.
+        let sine: Vec<f64> = (0..n)
+            .map(|k| 0.2 * (0.1 * std::f64::consts::PI * k as f64 * dt).sin())
+            .collect();
+        let lagged: Vec<f64> = (0..n)
+            .map(|k| 0.2 * (0.1 * std::f64::consts::PI * (k as f64 * dt - 0.2)).sin())
+            .collect();
+        assert_eq!(oscillation_amplitude(dt, &sine, &lagged, 0.05), 0.0);
     }
 
     #[test]

@@ -34,7 +34,8 @@
 //!   the simulated CARR is symmetric, unlike the hardware.
 //! - With the identified model and the disturbance estimate both MPCs track to a few
 //!   mrad and beat the retuned PID on every moving axis; PID with the paper's gains
-//!   read in seconds (T_i = 9 ms < the 50 ms sample) is a saturated limit cycle, and
+//!   read in seconds (T_i = 9 ms < the 50 ms sample) winds up and holds the valves at
+//!   10 V (the plate at 2.0 rad, outside the workspace: the plant has no end stops), and
 //!   ILC with `p = 20` diverges to bang-bang (`p·g ≈ 50`); with `p = 0.5 P₁/P₃` it
 //!   learns, except on the slow axis of the rapid experiments, whose setpoint flips
 //!   sign from one (fast-axis) iteration to the next.
@@ -548,7 +549,8 @@ pub fn run(
         robot: file.scenario.robot,
         controller,
         metrics: {
-            let mut m = crate::metrics::carr(&memory, metrics_start, failures);
+            let f = reference.frequency[0].max(reference.frequency[1]);
+            let mut m = crate::metrics::carr(&memory, metrics_start, failures, f);
             model_metrics(&mut m, &models);
             m
         },

@@ -463,7 +463,16 @@ pub fn run(
         name: file.name().to_string(),
         robot: file.scenario.robot,
         controller,
-        metrics: crate::metrics::king_louie(&memory, timing.dt_control, metrics_start, failures),
+        metrics: crate::metrics::king_louie(
+            &memory,
+            timing.dt_control,
+            metrics_start,
+            failures,
+            match &reference {
+                Waveform::Sine(s) => s.frequency[0],
+                Waveform::Steps { .. } => 0.0,
+            },
+        ),
         memory,
         log,
         theta: if mrac { theta_rows(&theta) } else { Vec::new() },
