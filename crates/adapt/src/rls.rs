@@ -240,7 +240,19 @@ impl GrubInertiaEstimator {
                 status: StepStatus::HeldNonFinite,
             };
         }
-        let tau = Self::known_torque(model, x);
+        self.update_torque(Self::known_torque(model, x), qdd)
+    }
+
+    /// One sample of the regression `q̈ = (1/I) τ` with the regressor `tau` (N·m)
+    /// given directly, e.g. a known torque averaged to match how `qdd` was formed from
+    /// samples. The same excitation gate applies.
+    pub fn update_torque(&mut self, tau: f64, qdd: f64) -> RlsOutput {
+        if !tau.is_finite() || !qdd.is_finite() {
+            return RlsOutput {
+                error: 0.0,
+                status: StepStatus::HeldNonFinite,
+            };
+        }
         if tau.abs() <= self.excitation_torque {
             return RlsOutput {
                 error: 0.0,

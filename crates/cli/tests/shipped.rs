@@ -100,7 +100,31 @@ fn the_grub_experiments_give_the_readme_figures() {
     figures("grub/wrong_model_nominal.toml", &[(goal, 3.89, 2)]);
     figures("grub/wrong_model_mrac_mpc.toml", &[(goal, 2.67, 2)]);
     figures("grub/wrong_model_mrac_input.toml", &[(goal, 3.51, 2)]);
-    figures("grub/rls.toml", &[("inertia_estimate_kg_m2", 0.107, 3)]);
+    figures("grub/rls.toml", &[("inertia_estimate_kg_m2", 0.1014, 4)]);
+}
+
+#[test]
+fn the_rls_inertia_ends_within_four_percent_over_five_seeds() {
+    // From a tenfold-low guess (0.01 kg·m²), 20 Hz samples, the truth 0.0999 kg·m².
+    for seed in 1..=5 {
+        let seed = format!("seed={seed}");
+        let out = run(
+            &load("grub/rls.toml", &[&seed]),
+            &RunOptions {
+                out_dir: None,
+                no_log: true,
+            },
+        )
+        .unwrap();
+        let (est, truth) = (
+            out.metrics.get("inertia_estimate_kg_m2").unwrap(),
+            out.metrics.get("inertia_truth_kg_m2").unwrap(),
+        );
+        assert!(
+            (est - truth).abs() < 0.04 * truth,
+            "{seed}: {est} vs {truth}"
+        );
+    }
 }
 
 #[test]

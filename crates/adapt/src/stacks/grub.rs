@@ -119,26 +119,45 @@ pub fn model_with_inertia(inertia: f64) -> Grub {
     Grub::new(GrubParams { payload, ..p })
 }
 
-/// Smallest known torque that updates the inertia estimate, N·m (assumed: ten times
-/// the torque the pressure-sensor noise alone makes, 2 · 0.05 psi · 1.35 N·m/psi). Near
-/// rest τ_known and q̈ are both noise, and updating on them lets the forgetting factor
-/// drift the estimate.
-pub const EXCITATION_TORQUE: f64 = 1.0;
+/// Smallest (filtered) known torque that updates the inertia estimate, N·m (assumed:
+/// five times the torque the pressure-sensor noise alone makes, 2 · 0.05 psi ·
+/// 1.35 N·m/psi, before the low-pass). Near rest τ_known and q̈ are both noise, and
+/// updating on them lets the forgetting factor drift the estimate.
+pub const EXCITATION_TORQUE: f64 = 0.5;
 
 /// Paper A's Section III: the Grub's inertia by recursive least squares
-/// ([`GrubInertiaEstimator`]: `q̈ = (1/I) τ_known`), run on the sensors alone. `q̈`
-/// and `q̇` at the previous tick come from central differences of the last three
-/// angles, `τ_known` (chambers, stiffness, damping, gravity of the known tip mass: only
-/// `I` is unknown) from that tick's angle and pressures.
+/// ([`GrubInertiaEstimator`]: `q̈ = (1/I) τ_known`), run on the sensors alone.
+///
+/// The acceleration is the central second difference of the angle samples,
+/// `(q₀ − 2q₁ + q₂)/h²`. That difference is not `q̈` at the middle sample but its
+/// average under a triangle of half-width `h` — at 20 Hz it flattens a step response's
+/// acceleration peaks by several per cent, and an estimate regressed on `τ_known` at the
+/// middle sample comes out that much high. The regressor is therefore averaged the
+/// same way, matched to second order: `(τ₀ + 10 τ₁ + τ₂)/12` (the triangle's weights
+/// for a quadratic `τ`), which cancels the difference's droop to fourth order in
+/// `ωh`. `τ_known` (chambers, stiffness, damping, gravity of the known tip mass: only
+/// `I` is unknown) at each sample uses the central difference of the angles for `q̇`,
+/// so the regression runs two samples behind the newest measurement.
 #[derive(Clone, Debug)]
 pub struct InertiaEstimate {
     model: Grub,
     rls: GrubInertiaEstimator,
     initial: GrubInertiaEstimator,
     h: f64,
-    /// The last two measurements `[q, p⁺, p⁻]`, newest first.
-    history: [Option<Vector3<f64>>; 2],
+    /// The last five measurements `[q, p⁺, p⁻]`, newest first.
+    history: [Option<Vector3<f64>>; 5],
+    /// Both sides of the regression through the same low-pass: `[q̈, τ]` after the
+    /// first and after the second of two first-order stages.
+    filtered: [[f64; 2]; 2],
+    /// Pole of each stage.
+    pole: f64,
 }
+
+/// Corner of the low-pass both sides of the RLS regression pass through, Hz (assumed,
+/// measured on the 3 lb Grub at 20 Hz: 4 Hz leaves a 3 % bias from the step
+/// responses' fast content, 1 Hz passes too little excitation through the gate; 1.5 Hz
+/// ends within 1.3–3.4 % over five seeds).
+pub const REGRESSION_CORNER_HZ: f64 = 1.5;
 
 impl InertiaEstimate {
     /// The estimate on a Grub `model` (whose tip-mass torque is known) sampled every
@@ -151,8 +170,20 @@ impl InertiaEstimate {
             initial: rls.clone(),
             rls,
             h,
-            history: [None, None],
+            history: [None; 5],
+            filtered: [[0.0; 2]; 2],
+            pole: libm::exp(-2.0 * core::f64::consts::PI * REGRESSION_CORNER_HZ * h),
         })
+    }
+
+    /// The known torque at history sample `k` (1–3), `q̇` by central difference.
+    fn torque(&self, k: usize) -> Option<f64> {
+        let (next, here, prev) = (self.history[k - 1]?, self.history[k]?, self.history[k + 1]?);
+        let qd = (next[0] - prev[0]) / (2.0 * self.h);
+        Some(GrubInertiaEstimator::known_torque(
+            &self.model,
+            &Vector4::new(qd, here[0], here[1], here[2]),
+        ))
     }
 
     /// The estimate after measurement `y`, kg·m².
@@ -160,21 +191,32 @@ impl InertiaEstimate {
         if !y.iter().all(|v| v.is_finite()) {
             return self.rls.inertia();
         }
-        if let [Some(y1), Some(y2)] = self.history {
-            let h = self.h;
-            let qdd = (y[0] - 2.0 * y1[0] + y2[0]) / (h * h);
-            let qd = (y[0] - y2[0]) / (2.0 * h);
-            self.rls
-                .update(&self.model, &Vector4::new(qd, y1[0], y1[1], y1[2]), qdd);
+        self.history.rotate_right(1);
+        self.history[0] = Some(*y);
+        if let (Some(t1), Some(t2), Some(t3)) = (self.torque(1), self.torque(2), self.torque(3)) {
+            let (q1, q2, q3) = (
+                self.history[1].map_or(0.0, |v| v[0]),
+                self.history[2].map_or(0.0, |v| v[0]),
+                self.history[3].map_or(0.0, |v| v[0]),
+            );
+            let qdd = (q1 - 2.0 * q2 + q3) / (self.h * self.h);
+            let mut v = [qdd, (t1 + 10.0 * t2 + t3) / 12.0];
+            for stage in self.filtered.iter_mut() {
+                for (s, x) in stage.iter_mut().zip(v.iter_mut()) {
+                    *s = self.pole * *s + (1.0 - self.pole) * *x;
+                    *x = *s;
+                }
+            }
+            self.rls.update_torque(v[1], v[0]);
         }
-        self.history = [Some(*y), self.history[0]];
         self.rls.inertia()
     }
 
     /// Back to the initial guess.
     pub fn reset(&mut self) {
         self.rls = self.initial.clone();
-        self.history = [None, None];
+        self.history = [None; 5];
+        self.filtered = [[0.0; 2]; 2];
     }
 }
 
