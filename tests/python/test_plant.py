@@ -154,3 +154,62 @@ def test_a_log_that_cannot_be_written_is_an_os_error(tmp_path):
         with pytest.raises(OSError) as info:
             softctl.run_grub(goals_deg=[0, 10], hold_s=1.0, mcap_path="/dev/full")
         assert "No space left on device" in str(info.value)
+
+
+def test_a_python_loop_of_the_controller_reproduces_the_run():
+    # The default Grub scenario without sensor noise, 6 s: softctl.run against a loop
+    # of ctrl.step and Grub.simulate over the same 1 ms RK4 steps.
+    sets = ["duration_s=6.0", "noise.angle_deg=0.0", "noise.pressure_psi=0.0"]
+    run = softctl.run("grub/default", log=False, overrides=sets)
+    ctrl = softctl.controller("grub/default", overrides=sets)
+    assert ctrl.sizes == (3, 2, 1) and ctrl.dt == 0.05
+    plant = softctl.Grub(payload_kg=3 * softctl.KG_PER_LB)
+    x = np.array([0.0, 0.0, 10 * softctl.PA_PER_PSI, 10 * softctl.PA_PER_PSI])
+    u_log = run.channels["/grub/input"]
+    for k, t in enumerate(run.t):
+        y = x[1:]
+        u, status = ctrl.step(t, y)
+        assert abs(u[0] - u_log["p_plus_des_pa"][k]) <= 1e-12 * softctl.PA_PER_PSI
+        assert abs(u[1] - u_log["p_minus_des_pa"][k]) <= 1e-12 * softctl.PA_PER_PSI
+        assert status["solver_optimal"] == 1.0
+        x = plant.simulate(x, u, duration=ctrl.dt, steps=50)
+    # A held reference overrides the scenario's; reset starts again.
+    y0 = [0.0, 10 * softctl.PA_PER_PSI, 10 * softctl.PA_PER_PSI]
+    ctrl.reset()
+    u_goal, _ = ctrl.step(0.0, y0)
+    ctrl.reset()
+    assert np.array_equal(ctrl.step(0.0, y0)[0], u_goal)
+    ctrl.reset()
+    u_held, _ = ctrl.step(0.0, y0, reference=[0.3])
+    assert not np.allclose(u_held, u_goal)
+    assert ctrl.theta is None
+    mrac = softctl.controller("grub/mrac_mpc")
+    assert mrac.theta.shape == (1, 6)
+    with pytest.raises(ValueError):
+        ctrl.step(0.0, [0.0, 1.0])
+
+
+def test_run_many_and_read_log_give_the_runs(tmp_path):
+    a = {"robot": "grub", "duration_s": 3.0, "controller": {"kind": "mpc"},
+         "reference": {"kind": "steps", "goals_deg": [0, 15], "hold_s": 1.5},
+         "log": {"path": str(tmp_path / "a.mcap")}}
+    b = dict(a, seed=2, log={"path": str(tmp_path / "b.mcap")})
+    runs = softctl.run_many([a, b], jobs=2)
+    alone = softctl.run(b, log=False)
+    np.testing.assert_array_equal(runs[1].channels["/grub/state"]["q_rad"],
+                                  alone.channels["/grub/state"]["q_rad"])
+    assert runs[0].metrics != runs[1].metrics
+    log = softctl.read_log(runs[0].log)
+    assert log.complete and log.messages == 5 * len(runs[0].t)
+    for topic, fields in runs[0].channels.items():
+        for f, v in fields.items():
+            np.testing.assert_array_equal(log.channels[topic][f], v)
+    np.testing.assert_allclose(log.t, runs[0].t, atol=1e-9)
+    # Cut short, it reads up to the damage.
+    data = open(runs[0].log, "rb").read()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) // 2])
+    part = softctl.read_log(cut)
+    assert not part.complete and 0 < part.messages < log.messages
+    with pytest.raises(OSError):
+        softctl.read_log(tmp_path / "missing.mcap")

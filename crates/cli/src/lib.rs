@@ -18,5 +18,5 @@ pub mod robots;
 pub mod scenario;
 pub mod shipped;
 
-pub use robots::{check, run, Metrics, RunError, RunOptions, RunOutput};
+pub use robots::{check, run, run_many, Metrics, RunError, RunOptions, RunOutput};
 pub use scenario::{Override, Scenario, ScenarioError, ScenarioFile};

@@ -299,6 +299,83 @@ impl McapLog {
 /// One logged message: simulated time in s and its fields by name.
 pub type Record = (f64, BTreeMap<String, f64>);
 
+/// One topic of a log read back: tick times and each field's values.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TopicData {
+    /// Log times, s.
+    pub t: Vec<f64>,
+    /// Values of each field, one per message (JSON `null` reads as NaN).
+    pub fields: BTreeMap<String, Vec<f64>>,
+}
+
+/// A whole log read back, up to where it is damaged.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LogContents {
+    /// Every topic, by name.
+    pub topics: BTreeMap<String, TopicData>,
+    /// Messages read.
+    pub messages: usize,
+    /// Why reading stopped before the end of the file (`None`: it read to the end).
+    pub damage: Option<String>,
+}
+
+/// Reads every topic of the log at `path`. A file cut short (a killed run) or damaged
+/// is read up to the damage, which [`LogContents::damage`] describes; a file that does
+/// not start as MCAP is an error.
+pub fn read_log(path: impl AsRef<Path>) -> Result<LogContents, LogError> {
+    let path = path.as_ref();
+    let bytes = std::fs::read(path).map_err(|source| LogError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let stream = mcap::MessageStream::new(&bytes).map_err(|source| LogError::Mcap {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut out = LogContents::default();
+    for message in stream {
+        let message = match message {
+            Ok(m) => m,
+            Err(e) => {
+                out.damage = Some(chain(&e));
+                break;
+            }
+        };
+        let Ok(serde_json::Value::Object(object)) =
+            serde_json::from_slice::<serde_json::Value>(&message.data)
+        else {
+            out.damage = Some(format!(
+                "topic {}: a message is not a JSON object",
+                message.channel.topic
+            ));
+            break;
+        };
+        let topic = out.topics.entry(message.channel.topic.clone()).or_default();
+        let k = topic.t.len();
+        topic.t.push(message.log_time as f64 * 1e-9);
+        for (name, v) in object {
+            let column = topic
+                .fields
+                .entry(name)
+                .or_insert_with(|| vec![f64::NAN; k]);
+            column.resize(k, f64::NAN);
+            column.push(v.as_f64().unwrap_or(f64::NAN));
+        }
+        for column in topic.fields.values_mut() {
+            column.resize(k + 1, f64::NAN);
+        }
+        out.messages += 1;
+    }
+    if out.messages == 0 && out.damage.is_some() {
+        return Err(LogError::Message {
+            path: path.to_path_buf(),
+            topic: String::new(),
+            index: 0,
+        });
+    }
+    Ok(out)
+}
+
 /// Reads every message of `topic` in `path` in log order (JSON `null` reads as NaN).
 pub fn read_topic(path: impl AsRef<Path>, topic: &str) -> Result<Vec<Record>, LogError> {
     let path = path.as_ref();
@@ -375,6 +452,38 @@ mod tests {
         assert_eq!(b_msgs.len(), 10);
         assert!(b_msgs[5].1["u"].is_nan());
         assert_eq!(b_msgs[9].1["u"], 1e5 + 90.0);
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn a_log_cut_short_reads_up_to_the_cut() {
+        let dir = std::env::temp_dir().join(format!("softctl-cut-{}", std::process::id()));
+        let path = dir.join("run.mcap");
+        let mut log = McapLog::create(&path).unwrap();
+        let a = log.channel("/a", "softctl.A", &[("x", "m")]).unwrap();
+        for k in 0..3000 {
+            log.write(a, k as f64 * 0.01, &[k as f64]).unwrap();
+            if k % 100 == 99 {
+                log.flush().unwrap();
+            }
+        }
+        log.finish().unwrap();
+        let whole = read_log(&path).unwrap();
+        assert_eq!((whole.messages, whole.damage.clone()), (3000, None));
+        assert_eq!(whole.topics["/a"].fields["x"][1234], 1234.0);
+        let bytes = std::fs::read(&path).unwrap();
+        for cut in [bytes.len() / 3, bytes.len() / 2, bytes.len() - 7] {
+            std::fs::write(&path, &bytes[..cut]).unwrap();
+            let part = read_log(&path).unwrap();
+            assert!(part.damage.is_some(), "cut at {cut}");
+            let x = &part.topics["/a"].fields["x"];
+            assert!(
+                x.len() >= 100 && x.len() < 3000 || cut > bytes.len() - 100,
+                "{}",
+                x.len()
+            );
+            assert!(x.iter().enumerate().all(|(k, v)| *v == k as f64));
+        }
         std::fs::remove_dir_all(dir).unwrap();
     }
 

@@ -4,14 +4,14 @@
 //! the line and the key), 1 a failure while running (a log that cannot be written).
 
 use clap::{Parser, Subcommand};
-use softctl_cli::robots::{run_with_progress, RunError, RunOptions, RunOutput};
+use softctl_cli::robots::{RunError, RunOptions, RunOutput};
 use softctl_cli::scenario::{Override, RobotKind, ScenarioFile};
 use softctl_cli::shipped;
 use softctl_plant::units::rad_to_deg;
 use std::io::{IsTerminal, Write};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::Ordering;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
@@ -277,22 +277,18 @@ fn prepare_log(path: &std::path::Path) -> Result<(), Failure> {
     Ok(())
 }
 
-/// Runs every scenario on `jobs` threads; results in the scenarios' order. On a
-/// terminal, runs longer than a second show one progress line.
+/// Runs every scenario on `jobs` threads (`softctl_cli::run_many`); on a terminal,
+/// runs longer than a second show one progress line.
 fn run_all(
     scenarios: &[ScenarioFile],
     options: &RunOptions,
     jobs: usize,
     show_progress: bool,
 ) -> Vec<Result<RunOutput, RunError>> {
-    let next = AtomicUsize::new(0);
-    let done = AtomicUsize::new(0);
-    let fractions = Mutex::new(vec![0.0f64; scenarios.len()]);
-    let results: Mutex<Vec<Option<Result<RunOutput, RunError>>>> =
-        Mutex::new((0..scenarios.len()).map(|_| None).collect());
     let start = Instant::now();
     let last_print = Mutex::new(Instant::now());
-    let print = |force: bool| {
+    let n = scenarios.len();
+    let print = |done: usize, fraction: f64, force: bool| {
         if !show_progress || start.elapsed() < Duration::from_secs(1) {
             return;
         }
@@ -303,53 +299,22 @@ fn run_all(
             return;
         }
         *last = Instant::now();
-        let f = fractions
-            .lock()
-            .map(|f| f.iter().sum::<f64>())
-            .unwrap_or(0.0);
-        let n = scenarios.len();
-        let pct = 100.0 * f / n as f64;
+        let pct = 100.0 * fraction;
         let bar_len = 30;
-        let filled = ((pct / 100.0) * bar_len as f64).round() as usize;
+        let filled = (fraction * bar_len as f64).round().min(bar_len as f64) as usize;
         eprint!(
-            "\r[{}{}] {pct:5.1} %  {}/{n} runs done ",
-            "#".repeat(filled.min(bar_len)),
-            " ".repeat(bar_len - filled.min(bar_len)),
-            done.load(Ordering::Relaxed)
+            "\r[{}{}] {pct:5.1} %  {done}/{n} runs done ",
+            "#".repeat(filled),
+            " ".repeat(bar_len - filled),
         );
         let _ = std::io::stderr().flush();
     };
-    std::thread::scope(|scope| {
-        for _ in 0..jobs {
-            scope.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                if i >= scenarios.len() {
-                    break;
-                }
-                let mut progress = |f: f64| {
-                    if let Ok(mut v) = fractions.lock() {
-                        v[i] = f;
-                    }
-                    print(false);
-                };
-                let r = run_with_progress(&scenarios[i], options, 0, &mut progress);
-                done.fetch_add(1, Ordering::Relaxed);
-                if let Ok(mut all) = results.lock() {
-                    all[i] = Some(r);
-                }
-            });
-        }
-    });
+    let results = softctl_cli::run_many(scenarios, options, jobs, &|done, f| print(done, f, false));
     if show_progress && start.elapsed() >= Duration::from_secs(1) {
-        print(true);
+        print(n, 1.0, true);
         eprintln!();
     }
     results
-        .into_inner()
-        .unwrap_or_default()
-        .into_iter()
-        .map(|r| r.unwrap_or_else(|| Err(RunError::Runtime("the run did not finish".into()))))
-        .collect()
 }
 
 fn json_number(v: f64) -> serde_json::Value {

@@ -408,6 +408,16 @@ fn run_scenario<'py>(
     log: bool,
     overrides: Option<Vec<String>>,
 ) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    let file = scenario_file(scenario, overrides)?;
+    let out = run_file(py, &file, log)?;
+    run_to_py(py, &file, &out)
+}
+
+/// A scenario file from a path, a shipped name or TOML text, with `overrides`.
+fn scenario_file(
+    scenario: &str,
+    overrides: Option<Vec<String>>,
+) -> PyResult<softctl_cli::ScenarioFile> {
     let sets: Vec<softctl_cli::Override> = overrides
         .unwrap_or_default()
         .iter()
@@ -417,14 +427,199 @@ fn run_scenario<'py>(
         })
         .collect::<PyResult<_>>()?;
     let looks_like_toml = scenario.contains('\n') || scenario.contains('=');
-    let file = if looks_like_toml {
+    if looks_like_toml {
         softctl_cli::ScenarioFile::parse(scenario, &sets)
     } else {
         softctl_cli::ScenarioFile::load(scenario, &sets)
     }
-    .map_err(|e| PyValueError::new_err(e.to_string()))?;
-    let out = run_file(py, &file, log)?;
-    run_to_py(py, &file, &out)
+    .map_err(|e| PyValueError::new_err(e.to_string()))
+}
+
+/// Runs several scenarios in parallel in Rust (the GIL released), returning their
+/// dicts in order; a failed run raises the first error.
+#[pyfunction]
+#[pyo3(signature = (scenarios, log = true, jobs = None))]
+fn run_many_scenarios<'py>(
+    py: Python<'py>,
+    scenarios: Vec<String>,
+    log: bool,
+    jobs: Option<usize>,
+) -> PyResult<Vec<Bound<'py, pyo3::types::PyDict>>> {
+    let files: Vec<softctl_cli::ScenarioFile> = scenarios
+        .iter()
+        .map(|s| scenario_file(s, None))
+        .collect::<PyResult<_>>()?;
+    let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if jobs == 0 {
+        return Err(PyValueError::new_err("jobs must be ≥ 1"));
+    }
+    let options = softctl_cli::RunOptions {
+        no_log: !log,
+        ..Default::default()
+    };
+    let results = py.detach(|| softctl_cli::run_many(&files, &options, jobs, &|_, _| {}));
+    files
+        .iter()
+        .zip(results)
+        .map(|(f, r)| run_to_py(py, f, &r.map_err(run_error)?))
+        .collect()
+}
+
+/// A scenario's controller alone: `step(t, y, reference=None)` returns the input and
+/// the status, as the scenario runner would have them, for a plant or robot the caller
+/// drives.
+#[pyclass(module = "softctl._softctl")]
+struct Controller {
+    inner: std::sync::Mutex<Box<dyn softctl_cli::robots::AnyController>>,
+    robot: String,
+    kind: String,
+}
+
+type Guard<'a> = std::sync::MutexGuard<'a, Box<dyn softctl_cli::robots::AnyController>>;
+
+impl Controller {
+    fn lock(&self) -> PyResult<Guard<'_>> {
+        self.inner.lock().map_err(|_| {
+            pyo3::exceptions::PyRuntimeError::new_err("the controller's lock is poisoned")
+        })
+    }
+}
+
+#[pymethods]
+impl Controller {
+    /// `(ny, nu, nr)`: measurements, inputs and reference channels.
+    #[getter]
+    fn sizes(&self) -> PyResult<(usize, usize, usize)> {
+        Ok(self.lock()?.sizes())
+    }
+
+    /// The controller's sample time, s.
+    #[getter]
+    fn dt(&self) -> PyResult<f64> {
+        Ok(self.lock()?.dt())
+    }
+
+    /// `(robot, controller kind)`.
+    #[getter]
+    fn name(&self) -> (String, String) {
+        (self.robot.clone(), self.kind.clone())
+    }
+
+    /// Names of the status fields `step` returns.
+    #[getter]
+    fn fields(&self) -> PyResult<Vec<&'static str>> {
+        Ok(self.lock()?.fields().iter().map(|(n, _)| *n).collect())
+    }
+
+    /// One tick at time `t` (s) from the measurement `y` (ny,), with the reference
+    /// held at `reference` (nr,) or, when None, the scenario's own reference at `t`.
+    /// Returns `(u, status)`: the input (nu,) and a dict of the status fields.
+    #[pyo3(signature = (t, y, reference = None))]
+    fn step<'py>(
+        &self,
+        py: Python<'py>,
+        t: f64,
+        y: Vec1<'py>,
+        reference: Option<Vec1<'py>>,
+    ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, pyo3::types::PyDict>)> {
+        if !t.is_finite() {
+            return Err(PyValueError::new_err("t must be finite"));
+        }
+        let y: Vec<f64> = float_array("y", &y)?;
+        let r: Option<Vec<f64>> = match reference {
+            Some(r) => Some(float_array("reference", &r)?),
+            None => None,
+        };
+        let mut c = self.lock()?;
+        let (ny, nu, nr) = c.sizes();
+        if y.len() != ny {
+            return Err(PyValueError::new_err(format!(
+                "y must have shape ({ny},), got ({},)",
+                y.len()
+            )));
+        }
+        if let Some(r) = &r {
+            if r.len() != nr || !r.iter().all(|v| v.is_finite()) {
+                return Err(PyValueError::new_err(format!(
+                    "reference must have shape ({nr},) and be finite"
+                )));
+            }
+        }
+        let mut u = vec![0.0; nu];
+        let mut status = vec![0.0; c.fields().len()];
+        c.step(t, &y, r.as_deref(), &mut u, &mut status);
+        let d = pyo3::types::PyDict::new(py);
+        for ((name, _), v) in c.fields().iter().zip(&status) {
+            d.set_item(*name, *v)?;
+        }
+        Ok((PyArray1::from_vec(py, u), d))
+    }
+
+    /// Back to the state right after construction (θ included).
+    fn reset(&self) -> PyResult<()> {
+        self.lock()?.reset();
+        Ok(())
+    }
+
+    /// MRAC's θ, one row of parameters per link (None without MRAC).
+    #[getter]
+    fn theta<'py>(&self, py: Python<'py>) -> PyResult<Option<Bound<'py, numpy::PyArray2<f64>>>> {
+        Ok(self.lock()?.theta().map(|rows| {
+            let (n, m) = (rows.len(), rows.first().map_or(0, Vec::len));
+            Array2::from_shape_fn((n, m), |(i, j)| rows[i][j]).into_pyarray(py)
+        }))
+    }
+}
+
+/// The controller of a scenario (a path, a shipped name or TOML text), built as a run
+/// builds it.
+#[pyfunction]
+#[pyo3(signature = (scenario, overrides = None))]
+fn controller(
+    py: Python<'_>,
+    scenario: &str,
+    overrides: Option<Vec<String>>,
+) -> PyResult<Controller> {
+    let file = scenario_file(scenario, overrides)?;
+    let c = py
+        .detach(|| softctl_cli::robots::controller(&file))
+        .map_err(run_error)?;
+    Ok(Controller {
+        inner: std::sync::Mutex::new(c),
+        robot: file.scenario.robot.name().to_string(),
+        kind: file.scenario.controller.kind.name().to_string(),
+    })
+}
+
+/// Reads an MCAP log: `{"topics": {topic: {"t": array, field: array}}, "messages": n,
+/// "damage": None or what stopped the reading}`. A log cut short reads up to the cut.
+#[pyfunction]
+fn read_log_file<'py>(
+    py: Python<'py>,
+    path: std::path::PathBuf,
+) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    let contents = py
+        .detach(|| softctl_cli::log::read_log(&path))
+        .map_err(|e| match e {
+            softctl_cli::log::LogError::Io { .. } => {
+                pyo3::exceptions::PyOSError::new_err(e.to_string())
+            }
+            other => PyValueError::new_err(format!("path: {other}")),
+        })?;
+    let d = pyo3::types::PyDict::new(py);
+    let topics = pyo3::types::PyDict::new(py);
+    for (name, data) in contents.topics {
+        let fields = pyo3::types::PyDict::new(py);
+        fields.set_item("t", PyArray1::from_vec(py, data.t))?;
+        for (f, v) in data.fields {
+            fields.set_item(f, PyArray1::from_vec(py, v))?;
+        }
+        topics.set_item(name, fields)?;
+    }
+    d.set_item("topics", topics)?;
+    d.set_item("messages", contents.messages)?;
+    d.set_item("damage", contents.damage)?;
+    Ok(d)
 }
 
 /// The shipped scenarios as `[(name, summary)]`.
@@ -591,6 +786,10 @@ fn _softctl(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run_grub, m)?)?;
     m.add_function(wrap_pyfunction!(run_scenario, m)?)?;
     m.add_function(wrap_pyfunction!(scenarios, m)?)?;
+    m.add_function(wrap_pyfunction!(run_many_scenarios, m)?)?;
+    m.add_function(wrap_pyfunction!(controller, m)?)?;
+    m.add_function(wrap_pyfunction!(read_log_file, m)?)?;
+    m.add_class::<Controller>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -456,6 +456,16 @@ pub fn prepare(file: &ScenarioFile) -> Result<Prepared, RunError> {
     })
 }
 
+/// The prepared scenario's controller, for a loop the caller runs.
+pub fn controller(prepared: Prepared) -> Box<dyn super::AnyController> {
+    Box::new(super::Handle {
+        stack: *prepared.stack,
+        reference: prepared.reference,
+        dt: prepared.timing.dt_control,
+        theta: |_| None,
+    })
+}
+
 /// The CARR's topics.
 pub fn topics() -> Vec<Topic> {
     vec![

@@ -408,6 +408,26 @@ pub fn prepare(file: &ScenarioFile, depth: usize) -> Result<Prepared, RunError> 
     })
 }
 
+/// The prepared scenario's controller, for a loop the caller runs.
+pub fn controller(prepared: Prepared) -> Box<dyn super::AnyController> {
+    let dt = prepared.timing.dt_control;
+    let reference = prepared.reference;
+    match prepared.stack {
+        Stack::Pid(stack) => Box::new(super::Handle {
+            stack: *stack,
+            reference,
+            dt,
+            theta: |_| None,
+        }),
+        Stack::Mpc(stack) => Box::new(super::Handle {
+            stack: *stack,
+            reference,
+            dt,
+            theta: |s: &GrubMpcStack| s.mrac().map(|m| theta_rows(m.theta())),
+        }),
+    }
+}
+
 /// The Grub's topics.
 pub fn topics() -> Vec<Topic> {
     vec![

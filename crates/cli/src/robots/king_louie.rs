@@ -352,6 +352,21 @@ pub fn prepare(file: &ScenarioFile, depth: usize) -> Result<Prepared, RunError> 
     })
 }
 
+/// The prepared scenario's controller, for a loop the caller runs.
+pub fn controller(prepared: Prepared) -> Box<dyn super::AnyController> {
+    let mrac = prepared.mrac;
+    Box::new(super::Handle {
+        stack: *prepared.stack,
+        reference: prepared.reference,
+        dt: prepared.timing.dt_control,
+        theta: if mrac {
+            |s: &CtMpcStack| Some(theta_rows(&s.theta()))
+        } else {
+            |_| None
+        },
+    })
+}
+
 fn per_joint(
     prefix: &str,
     unit: &str,

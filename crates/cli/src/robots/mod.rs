@@ -113,6 +113,53 @@ pub fn run_with_progress(
     }
 }
 
+/// Runs `scenarios` on `jobs` threads (at least one), results in the scenarios'
+/// order. `progress(done, fraction)` hears how many runs are done and the fraction of
+/// all ticks run, from any thread, often.
+pub fn run_many(
+    scenarios: &[ScenarioFile],
+    options: &RunOptions,
+    jobs: usize,
+    progress: &(dyn Fn(usize, f64) + Sync),
+) -> Vec<Result<RunOutput, RunError>> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::sync::Mutex;
+    let n = scenarios.len();
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let fractions = Mutex::new(vec![0.0f64; n]);
+    let results: Mutex<Vec<Option<Result<RunOutput, RunError>>>> =
+        Mutex::new((0..n).map(|_| None).collect());
+    std::thread::scope(|scope| {
+        for _ in 0..jobs.clamp(1, n.max(1)) {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                if i >= n {
+                    break;
+                }
+                let mut report = |f: f64| {
+                    let total = fractions.lock().map_or(0.0, |mut v| {
+                        v[i] = f;
+                        v.iter().sum::<f64>()
+                    });
+                    progress(done.load(Ordering::Relaxed), total / n as f64);
+                };
+                let r = run_with_progress(&scenarios[i], options, 0, &mut report);
+                done.fetch_add(1, Ordering::Relaxed);
+                if let Ok(mut all) = results.lock() {
+                    all[i] = Some(r);
+                }
+            });
+        }
+    });
+    results
+        .into_inner()
+        .unwrap_or_default()
+        .into_iter()
+        .map(|r| r.unwrap_or_else(|| Err(RunError::Runtime("the run did not finish".into()))))
+        .collect()
+}
+
 /// The log path of a run, or `None` when logging is off.
 pub fn log_path_of(file: &ScenarioFile, options: &RunOptions) -> Option<PathBuf> {
     log_path(file, options)
@@ -586,4 +633,94 @@ fn joint_waveform<const NR: usize>(file: &ScenarioFile) -> Check<(Waveform<NR>, 
             "table3 is paper B's CARR experiments; this robot takes steps or sine",
         )),
     }
+}
+
+/// A scenario's controller alone, with its sizes and the names of its status fields:
+/// for a loop someone else runs (the Python wheel, a ROS node driving a real robot).
+/// Built by [`controller`]; each call steps the same `no_std` stack the runner steps.
+pub trait AnyController: Send {
+    /// Measurements, inputs and reference channels: `(NY, NU, NR)`.
+    fn sizes(&self) -> (usize, usize, usize);
+    /// The status fields `step` writes, `(name, description)`.
+    fn fields(&self) -> &'static [(&'static str, &'static str)];
+    /// The controller's sample time, s.
+    fn dt(&self) -> f64;
+    /// One tick: measurement `y` (NY values) at `t`, the reference held at `reference`
+    /// (NR values) or, when `None`, the scenario's own reference; writes the input into
+    /// `u` (NU) and the status into `status`. Returns whether the tick's solves were
+    /// optimal.
+    fn step(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        reference: Option<&[f64]>,
+        u: &mut [f64],
+        status: &mut [f64],
+    ) -> bool;
+    /// Back to the state right after construction.
+    fn reset(&mut self);
+    /// MRAC's θ now, one row of parameters per link (`None` without MRAC).
+    fn theta(&self) -> Option<Vec<Vec<f64>>>;
+}
+
+/// [`AnyController`] over a concrete stack.
+struct Handle<C, W, const NY: usize, const NU: usize, const NR: usize> {
+    stack: C,
+    reference: W,
+    dt: f64,
+    theta: fn(&C) -> Option<Vec<Vec<f64>>>,
+}
+
+impl<C, W, const NY: usize, const NU: usize, const NR: usize> AnyController
+    for Handle<C, W, NY, NU, NR>
+where
+    C: softctl_adapt::Controller<NY, NU, NR> + Send,
+    W: softctl_adapt::Reference<NR> + Send,
+{
+    fn sizes(&self) -> (usize, usize, usize) {
+        (NY, NU, NR)
+    }
+    fn fields(&self) -> &'static [(&'static str, &'static str)] {
+        <C::Status as softctl_adapt::Telemetry>::FIELDS
+    }
+    fn dt(&self) -> f64 {
+        self.dt
+    }
+    fn step(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        reference: Option<&[f64]>,
+        u: &mut [f64],
+        status: &mut [f64],
+    ) -> bool {
+        use softctl_adapt::Telemetry;
+        let y = nalgebra::SVector::<f64, NY>::from_fn(|i, _| y[i]);
+        let (out, s) = match reference {
+            Some(r) => {
+                let held = nalgebra::SVector::<f64, NR>::from_fn(|i, _| r[i]);
+                self.stack.step(t, &y, &held)
+            }
+            None => self.stack.step(t, &y, &self.reference),
+        };
+        u[..NU].copy_from_slice(out.as_slice());
+        s.values(status);
+        s.solved()
+    }
+    fn reset(&mut self) {
+        self.stack.reset();
+    }
+    fn theta(&self) -> Option<Vec<Vec<f64>>> {
+        (self.theta)(&self.stack)
+    }
+}
+
+/// The controller of a scenario, built as a run builds it (its model, settings and
+/// reference), to be stepped by the caller.
+pub fn controller(file: &ScenarioFile) -> Result<Box<dyn AnyController>, RunError> {
+    Ok(match file.scenario.robot {
+        RobotKind::Grub => grub::controller(grub::prepare(file, 0)?),
+        RobotKind::KingLouie => king_louie::controller(king_louie::prepare(file, 0)?),
+        RobotKind::Carr => carr::controller(carr::prepare(file)?),
+    })
 }

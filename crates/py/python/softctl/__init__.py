@@ -11,12 +11,16 @@ from softctl._softctl import (
     __version__,
     carr_angles,
     carr_lengths,
+    Controller,
+    read_log_file,
     run_default,
     run_grub,
+    run_many_scenarios,
     run_scenario,
     scenarios,
     zoh,
 )
+from softctl._softctl import controller as _controller
 
 
 
@@ -62,22 +66,71 @@ def _dict_to_toml(d):
     return "\n".join(f"{k} = {_toml_value(v)}" for k, v in d.items()) + "\n"
 
 
+def _scenario_text(scenario):
+    import os
+
+    if isinstance(scenario, dict):
+        return _dict_to_toml(scenario)
+    if isinstance(scenario, os.PathLike):
+        return os.fspath(scenario)
+    if isinstance(scenario, str):
+        return scenario
+    raise TypeError("scenario must be a path, a TOML string or a dict")
+
+
+def run_many(scenarios, log=True, jobs=None):
+    """Runs several scenarios (each as :func:`run` takes it) in parallel in Rust over
+    ``jobs`` threads (default: the cores), the GIL released. Returns a list of
+    :class:`Run` in the same order."""
+    texts = [_scenario_text(s) for s in scenarios]
+    return [Run(d) for d in run_many_scenarios(texts, log=log, jobs=jobs)]
+
+
+def controller(scenario, overrides=None):
+    """The scenario's controller alone, built as a run builds it: ``u, status =
+    ctrl.step(t, y, reference=None)`` for a plant or robot you drive yourself
+    (``reference`` held at the given (nr,) array, or the scenario's own when None);
+    ``ctrl.reset()``, ``ctrl.theta``, ``ctrl.dt``, ``ctrl.sizes`` (ny, nu, nr),
+    ``ctrl.fields``."""
+    return _controller(_scenario_text(scenario), overrides)
+
+
+class Log:
+    """An MCAP log read back: ``channels[topic][field]`` (numpy arrays, one value per
+    message), ``t`` (the state topic's times, s), ``messages`` (how many were read) and
+    ``damage`` (None, or what stopped the reading of a log cut short)."""
+
+    def __init__(self, d):
+        self.channels = {k: {f: v for f, v in fields.items() if f != "t"} for k, fields in d["topics"].items()}
+        self.times = {k: fields["t"] for k, fields in d["topics"].items()}
+        state = [k for k in self.times if k.endswith("/state")]
+        self.t = self.times[state[0]] if state else next(iter(self.times.values()), None)
+        self.messages = d["messages"]
+        self.damage = d["damage"]
+
+    @property
+    def complete(self):
+        """Whether the log was read to its end."""
+        return self.damage is None
+
+    def __repr__(self):
+        return f"Log(topics={list(self.channels)}, messages={self.messages}, complete={self.complete})"
+
+
+def read_log(path):
+    """Reads an MCAP log that softctl wrote (a run's, the CLI's): a :class:`Log`. A log
+    cut short (a killed run's ``.mcap.part``) reads up to the damage."""
+    import os
+
+    return Log(read_log_file(os.fspath(path)))
+
+
 def run(scenario, log=True, overrides=None):
     """Runs a scenario: a path to a file, a shipped scenario's name (``softctl.scenarios()``),
     TOML text, or a dict of the same keys. ``overrides`` is a list of ``"key.path=value"``
     strings, as ``softctl run --set``. Returns a :class:`Run`. A wrong scenario raises
     ``ValueError`` naming the key."""
-    import os
-
-    if isinstance(scenario, dict):
-        text = _dict_to_toml(scenario)
-    elif isinstance(scenario, os.PathLike):
-        text = os.fspath(scenario)
-    elif isinstance(scenario, str):
-        text = scenario
-    else:
-        raise TypeError("scenario must be a path, a TOML string or a dict")
-    return Run(run_scenario(text, log=log, overrides=overrides))
+    return Run(run_scenario(_scenario_text(scenario), log=log, overrides=overrides))
 
 
 PA_PER_PSI = 6894.757293168361
@@ -94,8 +147,13 @@ __all__ = [
     "__version__",
     "carr_angles",
     "carr_lengths",
+    "Controller",
+    "Log",
     "Run",
+    "controller",
+    "read_log",
     "run",
+    "run_many",
     "run_default",
     "run_grub",
     "scenarios",
