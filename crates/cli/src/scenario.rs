@@ -362,6 +362,10 @@ pub struct MracSection {
     /// `q_ref = q_goal` (paper A for sine goals) instead of the reference model.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub follow_goal: Option<bool>,
+    /// King Louie: the model Eq 14 reads its entries from: `"paper"` (the arm's Eq 1
+    /// form, default) or `"split"` (the MPC's own split, link 4's own gravity).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub regressor: Option<RegressorChoice>,
     /// θ₀ inline, one row of parameters per link.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub theta0: Option<Vec<Vec<f64>>>,
@@ -372,6 +376,16 @@ pub struct MracSection {
     /// relative to this file.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub theta0_from: Option<PathBuf>,
+}
+
+/// The model King Louie's MRAC regressor reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RegressorChoice {
+    /// Paper A's Eq 14 on the full Eq 1 form.
+    Paper,
+    /// Eq 14 on the MPC's Coupling-Torque split, link 4's own gravity entry.
+    Split,
 }
 
 /// PID gains (ISA form `K_c (e + 1/T_i ∫e + T_d ė)`).

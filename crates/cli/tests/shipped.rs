@@ -228,3 +228,51 @@ fn the_carr_experiments_give_the_readme_table4() {
         &[("rmse_x_rad", 2.08, 2)],
     );
 }
+
+#[test]
+fn per_parameter_gains_adapt_only_their_entries_and_the_split_regressor_feeds_link_4() {
+    // Γ on the gravity entries only: link 2's g₂ (row 1), links 3 and 4's second
+    // gravity entry (row 9: g₃, and with the split regressor link 4's own g₄).
+    let z = "0, 0, 0, 0, 0, 0, 0, 0";
+    let text = format!(
+        r#"
+robot = "king-louie"
+[plant]
+payload_lb = 3.0
+[controller]
+kind = "mrac-mpc"
+[controller.mrac]
+regressor = "split"
+gamma = [[0, 1e-2, {z}], [{z}, 0, 1e-2], [{z}, 0, 1e-3]]
+[reference]
+kind = "steps"
+goals_deg = [[0, 0, 0], [10, -10, 10]]
+hold_s = 4.0
+"#
+    );
+    let out = run(
+        &ScenarioFile::parse(&text, &[]).unwrap(),
+        &RunOptions {
+            out_dir: None,
+            no_log: true,
+        },
+    )
+    .unwrap();
+    let theta = &out.theta;
+    assert_eq!((theta.len(), theta[0].len()), (3, 10));
+    for (l, row) in theta.iter().enumerate() {
+        for (j, v) in row.iter().enumerate() {
+            let adapted = (l == 0 && j == 1) || (l > 0 && j == 9);
+            assert_eq!(*v != 0.0, adapted, "link {}, parameter {j}: {v}", l + 2);
+        }
+    }
+    // The payload pulls every link down: each adapted θ pushes back.
+    let omega = out
+        .memory
+        .column(softctl_cli::engine::CONTROLLER, "omega4_rad_s2")
+        .unwrap();
+    assert!(
+        omega.iter().any(|w| w.abs() > 1.0),
+        "link 4's Ω never moved"
+    );
+}

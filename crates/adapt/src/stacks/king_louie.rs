@@ -116,6 +116,20 @@ impl Default for LinkWeights {
     }
 }
 
+/// Which model MRAC's regressor (Eq 14) reads its entries from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum RegressorForm {
+    /// Paper A: Eq 14 on the arm's full Eq 1 form (`d = −M⁻¹ g`, A's blocks of `M⁻¹`).
+    #[default]
+    Paper,
+    /// Eq 14 on the Coupling-Torque split the MPC predicts with, so that Ω adapts on
+    /// the same gravity terms the MPC holds (`g_i = −τ_c,i / M_ii`); and, a departure
+    /// from the printed Eq 14, link 4's second gravity entry reads link 4's own `g₄`
+    /// where the paper repeats link 3's `g₃` (the printed column has no `g₄`, so no θ
+    /// could carry link 4's payload torque).
+    Split,
+}
+
 /// Settings of [`CtMpcStack`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CtMpcSettings {
@@ -139,6 +153,8 @@ pub struct CtMpcSettings {
     pub mrac: Option<MracSettings<KING_LOUIE_PARAMS, KING_LOUIE_LINKS>>,
     /// θ to start MRAC from (e.g. θ_{m=0}).
     pub theta0: Theta,
+    /// The model MRAC's regressor reads.
+    pub regressor: RegressorForm,
 }
 
 impl Default for CtMpcSettings {
@@ -157,6 +173,7 @@ impl Default for CtMpcSettings {
             disturbance_gain: 0.3,
             mrac: None,
             theta0: Theta::zeros(),
+            regressor: RegressorForm::Paper,
         }
     }
 }
@@ -391,10 +408,19 @@ impl Controller<NY, NU, NL> for CtMpcStack {
         let (mut omega, mut q_ref, mut rate) = ([0.0; NL], q_goal, [0.0; NL]);
         let mut accel = self.bias;
         if let Some(mrac) = &mut self.mrac {
-            let paper = self
-                .model
-                .coupling_form_with(&terms, &x, CouplingSplit::Blocks);
-            let phi = kl_regressor(&paper, &x);
+            let phi = match self.settings.regressor {
+                RegressorForm::Paper => {
+                    let paper = self
+                        .model
+                        .coupling_form_with(&terms, &x, CouplingSplit::Blocks);
+                    kl_regressor(&paper, &x)
+                }
+                RegressorForm::Split => {
+                    let mut phi = kl_regressor(&form, &x);
+                    phi[(9, 2)] = form.d[3];
+                    phi
+                }
+            };
             let q = SVector::<f64, NL>::from_fn(|l, _| x[JOINTS + LINKS[l]]);
             let out = mrac.step(&SVector::from(q_goal), &q, &phi);
             for l in 0..NL {

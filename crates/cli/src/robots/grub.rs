@@ -294,6 +294,12 @@ pub(super) fn mrac_keys<const J: usize, const L: usize>(
     if let Some(f) = m.follow_goal {
         mrac.follow_goal = f;
     }
+    if m.regressor.is_some() && J != softctl_adapt::regressor::KING_LOUIE_PARAMS {
+        return Err(FieldError::new(
+            "controller.mrac.regressor",
+            "only King Louie's Eq 14 has a choice of model",
+        ));
+    }
     mrac.validate()
         .map_err(|e| FieldError::new("controller.mrac", e.to_string()))
 }

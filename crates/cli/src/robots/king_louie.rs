@@ -85,7 +85,8 @@ use nalgebra::SVector;
 use softctl_adapt::mrac::OmegaPath;
 use softctl_adapt::regressor::{KING_LOUIE_LINKS, KING_LOUIE_PARAMS};
 use softctl_adapt::stacks::king_louie::{
-    holding_input, CtMpcSettings, CtMpcStack, KingLouieStatus, CONTROL_HORIZON, HORIZON, LINKS, NL,
+    holding_input, CtMpcSettings, CtMpcStack, KingLouieStatus, RegressorForm, CONTROL_HORIZON,
+    HORIZON, LINKS, NL,
 };
 use softctl_adapt::{Reference, Telemetry};
 use softctl_plant::king_louie::{CouplingSplit, KingLouie, JOINTS, STATES};
@@ -273,6 +274,12 @@ fn settings(
             let mut mrac = CtMpcSettings::paper_mrac(dt, path, sine);
             if let Some(m) = m {
                 mrac_keys(&mut mrac, m).map_err(loc)?;
+                if let Some(r) = m.regressor {
+                    s.regressor = match r {
+                        crate::scenario::RegressorChoice::Paper => RegressorForm::Paper,
+                        crate::scenario::RegressorChoice::Split => RegressorForm::Split,
+                    };
+                }
             }
             s.mrac = Some(mrac);
             s.theta0 = theta0::<KING_LOUIE_PARAMS, KING_LOUIE_LINKS>(file, depth)?;
