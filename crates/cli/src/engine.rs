@@ -179,6 +179,42 @@ impl Memory {
     }
 }
 
+impl Memory {
+    /// The ticks of a log read back ([`crate::log::read_log`]) as the run's sink saw
+    /// them: `topics` in the run's order, each field's column by name (NaN where a
+    /// message lacks it), cut to the shortest topic (a log cut short ends mid-tick).
+    pub fn from_log(topics: Vec<Topic>, log: &crate::log::LogContents) -> Self {
+        let ticks = topics
+            .iter()
+            .map(|t| log.topics.get(&t.name).map_or(0, |d| d.t.len()))
+            .min()
+            .unwrap_or(0);
+        let t = topics
+            .first()
+            .and_then(|s| log.topics.get(&s.name))
+            .map_or_else(Vec::new, |d| d.t[..ticks].to_vec());
+        let data = topics
+            .iter()
+            .map(|topic| {
+                let d = log.topics.get(&topic.name);
+                let mut rows = Vec::with_capacity(ticks * topic.fields.len());
+                for k in 0..ticks {
+                    for (f, _) in &topic.fields {
+                        rows.push(
+                            d.and_then(|d| d.fields.get(f))
+                                .and_then(|c| c.get(k))
+                                .copied()
+                                .unwrap_or(f64::NAN),
+                        );
+                    }
+                }
+                rows
+            })
+            .collect();
+        Memory { topics, t, data }
+    }
+}
+
 impl Sink for Memory {
     fn open(&mut self, topics: &[Topic]) -> Result<(), LogError> {
         self.topics = topics.to_vec();
@@ -208,6 +244,10 @@ pub struct McapSink {
     log: Option<McapLog>,
     channels: Vec<Channel>,
     next_flush: f64,
+    /// Metadata records written when the log opens, before the first message.
+    metadata: Vec<(String, std::collections::BTreeMap<String, String>)>,
+    /// Attachments `(name, media type, bytes)` written when the log opens.
+    attachments: Vec<(String, String, Vec<u8>)>,
 }
 
 impl McapSink {
@@ -218,7 +258,26 @@ impl McapSink {
             log: None,
             channels: Vec::new(),
             next_flush: 1.0,
+            metadata: Vec::new(),
+            attachments: Vec::new(),
         }
+    }
+
+    /// Adds a metadata record written when the log opens.
+    pub fn with_metadata(
+        mut self,
+        name: &str,
+        entries: std::collections::BTreeMap<String, String>,
+    ) -> Self {
+        self.metadata.push((name.to_string(), entries));
+        self
+    }
+
+    /// Adds an attachment written when the log opens.
+    pub fn with_attachment(mut self, name: &str, media_type: &str, data: Vec<u8>) -> Self {
+        self.attachments
+            .push((name.to_string(), media_type.to_string(), data));
+        self
     }
 
     /// The log's path.
@@ -230,6 +289,12 @@ impl McapSink {
 impl Sink for McapSink {
     fn open(&mut self, topics: &[Topic]) -> Result<(), LogError> {
         let mut log = McapLog::create(&self.path)?;
+        for (name, entries) in &self.metadata {
+            log.metadata(name, entries)?;
+        }
+        for (name, media_type, data) in &self.attachments {
+            log.attach(name, media_type, data)?;
+        }
         self.channels.clear();
         for t in topics {
             let fields: Vec<(&str, &str)> = t

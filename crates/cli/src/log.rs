@@ -266,6 +266,34 @@ impl McapLog {
         self.check(r)
     }
 
+    /// Writes a metadata record `name` with `entries` (written where it is called:
+    /// before the first message, so that a log cut short keeps it).
+    pub fn metadata(
+        &mut self,
+        name: &str,
+        entries: &BTreeMap<String, String>,
+    ) -> Result<(), LogError> {
+        let record = mcap::records::Metadata {
+            name: name.to_string(),
+            metadata: entries.clone(),
+        };
+        let r = self.writer()?.write_metadata(&record);
+        self.check(r)
+    }
+
+    /// Attaches a file `name` of `media_type` (e.g. the scenario, the robot's URDF).
+    pub fn attach(&mut self, name: &str, media_type: &str, data: &[u8]) -> Result<(), LogError> {
+        let attachment = mcap::Attachment {
+            log_time: 0,
+            create_time: 0,
+            name: name.to_string(),
+            media_type: media_type.to_string(),
+            data: std::borrow::Cow::Borrowed(data),
+        };
+        let r = self.writer()?.attach(&attachment);
+        self.check(r)
+    }
+
     /// Closes the current chunk and writes it out, so that the file up to here survives
     /// the process being killed.
     pub fn flush(&mut self) -> Result<(), LogError> {
@@ -317,6 +345,38 @@ pub struct LogContents {
     pub messages: usize,
     /// Why reading stopped before the end of the file (`None`: it read to the end).
     pub damage: Option<String>,
+}
+
+/// The metadata records of the log at `path`, by name, read up to any damage.
+pub fn read_metadata(
+    path: impl AsRef<Path>,
+) -> Result<BTreeMap<String, BTreeMap<String, String>>, LogError> {
+    let path = path.as_ref();
+    let bytes = std::fs::read(path).map_err(|source| LogError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    if !bytes.starts_with(mcap::MAGIC) {
+        return Err(LogError::Mcap {
+            path: path.to_path_buf(),
+            source: mcap::McapError::BadMagic,
+        });
+    }
+    let reader = mcap::read::LinearReader::new(&bytes).map_err(|source| LogError::Mcap {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut out = BTreeMap::new();
+    for record in reader {
+        match record {
+            Ok(mcap::records::Record::Metadata(m)) => {
+                out.insert(m.name, m.metadata);
+            }
+            Ok(_) => {}
+            Err(_) => break,
+        }
+    }
+    Ok(out)
 }
 
 /// Reads every topic of the log at `path`. A file cut short (a killed run) or damaged

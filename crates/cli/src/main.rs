@@ -62,6 +62,16 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
+    /// Recomputes the papers' metrics of runs from their MCAP logs alone (a log cut
+    /// short is read up to the damage).
+    Review {
+        /// Logs written by `softctl run`.
+        #[arg(required = true)]
+        logs: Vec<PathBuf>,
+        /// Print each review as one JSON object per line.
+        #[arg(long)]
+        json: bool,
+    },
     /// Lists the shipped scenarios, one line each.
     Scenarios,
     /// Prints the King Louie arm as URDF (for Foxglove, RViz and other tools).
@@ -223,6 +233,41 @@ fn real_main(command: Command) -> Result<(), Failure> {
                 );
             }
             Ok(())
+        }
+        Command::Review { logs, json } => {
+            let mut first_error = None;
+            for path in &logs {
+                match softctl_cli::robots::review(path) {
+                    Ok(r) => {
+                        if json {
+                            let mut v: serde_json::Value =
+                                serde_json::from_str(&json_line(&r.run)).unwrap_or_default();
+                            v["messages"] = r.messages.into();
+                            v["damage"] = r.damage.clone().into();
+                            say!("{v}");
+                        } else {
+                            print_run(&r.run, false);
+                            match &r.damage {
+                                None => say!("  read {} messages, to the end", r.messages),
+                                Some(d) => say!(
+                                    "  read {} messages; the log is damaged after them: {d}",
+                                    r.messages
+                                ),
+                            }
+                        }
+                    }
+                    Err(e) => {
+                        eprintln!("softctl: error: {e}");
+                        first_error.get_or_insert(Failure::from(e));
+                    }
+                }
+            }
+            match first_error {
+                Some(Failure(code, _)) => {
+                    Err(Failure(code, "some logs could not be reviewed".into()))
+                }
+                None => Ok(()),
+            }
         }
         Command::Scenarios => {
             for (path, text) in shipped::SHIPPED {

@@ -190,6 +190,87 @@ pub fn oscillation_amplitude(dt: f64, goal: &[f64], y: &[f64], goal_frequency: f
 // The papers' metrics of a run, from what its sink saw
 // ---------------------------------------------------------------------------------
 
+/// What a run's metrics need beyond its ticks; a log carries them in its metadata, so
+/// `softctl review` recomputes the run's figures from the log alone.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MetricsInputs {
+    /// Controller sample time, s.
+    pub dt: f64,
+    /// Metrics from this time on, s.
+    pub start: f64,
+    /// Frequency of a sine goal, Hz (0 for steps).
+    pub goal_frequency: f64,
+    /// The truth's inertia, kg·m² (the Grub's RLS figures; NaN otherwise).
+    pub true_inertia: f64,
+}
+
+impl MetricsInputs {
+    /// As metadata entries.
+    pub fn to_metadata(&self) -> Vec<(String, String)> {
+        vec![
+            ("dt_control_s".into(), format!("{:?}", self.dt)),
+            ("metrics_start_s".into(), format!("{:?}", self.start)),
+            (
+                "goal_frequency_hz".into(),
+                format!("{:?}", self.goal_frequency),
+            ),
+            (
+                "true_inertia_kg_m2".into(),
+                format!("{:?}", self.true_inertia),
+            ),
+        ]
+    }
+
+    /// From metadata entries; `None` if one is missing or not a number.
+    pub fn from_metadata(m: &std::collections::BTreeMap<String, String>) -> Option<Self> {
+        let get = |k: &str| m.get(k)?.parse::<f64>().ok();
+        Some(MetricsInputs {
+            dt: get("dt_control_s")?,
+            start: get("metrics_start_s")?,
+            goal_frequency: get("goal_frequency_hz")?,
+            true_inertia: get("true_inertia_kg_m2")?,
+        })
+    }
+}
+
+/// Ticks whose controller status says a solve was not optimal (or, for King Louie, a
+/// joint's solve or a sensor sample failed).
+pub fn solver_failures(memory: &Memory) -> usize {
+    if let Some(ok) = memory.column(engine::CONTROLLER, "solver_optimal") {
+        return ok.iter().filter(|v| **v != 1.0).count();
+    }
+    memory
+        .column(engine::CONTROLLER, "solver_failures_count")
+        .map_or(0, |f| f.iter().filter(|v| **v != 0.0).count())
+}
+
+/// The papers' metrics of a run of `robot` from what its sink saw.
+pub fn of_run(
+    robot: crate::scenario::RobotKind,
+    memory: &Memory,
+    inputs: &MetricsInputs,
+) -> Metrics {
+    use crate::scenario::RobotKind;
+    let failures = solver_failures(memory);
+    match robot {
+        RobotKind::Grub => grub(
+            memory,
+            inputs.dt,
+            inputs.start,
+            failures,
+            inputs.true_inertia,
+        ),
+        RobotKind::KingLouie => king_louie(
+            memory,
+            inputs.dt,
+            inputs.start,
+            failures,
+            inputs.goal_frequency,
+        ),
+        RobotKind::Carr => carr(memory, inputs.start, failures, inputs.goal_frequency),
+    }
+}
+
 use crate::engine::{self, Memory};
 use softctl_adapt::stacks::king_louie::LINKS;
 

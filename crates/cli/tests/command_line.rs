@@ -386,3 +386,53 @@ fn a_limit_cycle_is_flagged_in_the_metrics_and_the_output() {
     let m: serde_json::Value = serde_json::from_str(json.trim()).unwrap();
     assert_eq!(m["metrics"]["oscillating"], 0.0);
 }
+
+#[test]
+fn review_recomputes_the_runs_metrics_from_their_logs() {
+    let dir = scratch("review");
+    let d = dir.display().to_string();
+    let names = [
+        "grub/rls",
+        "king_louie/steps_nominal_3lb",
+        "carr/x_axis_ilc",
+    ];
+    let mut args = vec!["run", "-o", &d, "--json", "--set", "duration_s=30"];
+    args.extend(names);
+    let (code, runs, err) = softctl(&args);
+    assert_eq!(code, 0, "{err}");
+    let logs: Vec<String> = ["rls", "steps_nominal_3lb", "x_axis_ilc"]
+        .iter()
+        .map(|n| dir.join(format!("{n}.mcap")).display().to_string())
+        .collect();
+    let mut review_args = vec!["review", "--json"];
+    review_args.extend(logs.iter().map(String::as_str));
+    let (code, reviews, err) = softctl(&review_args);
+    assert_eq!(code, 0, "{err}");
+    for (run, review) in runs.lines().zip(reviews.lines()) {
+        let run: serde_json::Value = serde_json::from_str(run).unwrap();
+        let review: serde_json::Value = serde_json::from_str(review).unwrap();
+        assert_eq!(review["damage"], serde_json::Value::Null);
+        let (rm, vm) = (
+            run["metrics"].as_object().unwrap(),
+            review["metrics"].as_object().unwrap(),
+        );
+        // Every tracking metric, to the bit (the identification's fit is not in a log).
+        assert!(vm.len() >= 5, "{vm:?}");
+        for (k, v) in vm {
+            assert_eq!(rm.get(k), Some(v), "{}: {k}", run["name"]);
+        }
+    }
+    // A log cut short is reviewed up to the damage; a file that is not MCAP exits 2.
+    let bytes = std::fs::read(&logs[1]).unwrap();
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let (code, out, err) = softctl(&["review", &cut.display().to_string()]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("damaged"), "{out}");
+    let junk = dir.join("junk.mcap");
+    std::fs::write(&junk, b"not a log").unwrap();
+    let (code, _, err) = softctl(&["review", &junk.display().to_string()]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("MCAP"), "{err}");
+    std::fs::remove_dir_all(dir).unwrap();
+}

@@ -539,7 +539,13 @@ pub fn run(
     let log = log_path(file, options);
     let topics = topics();
     let mut sensor = SensorNoise::new(Vector2::repeat(noise), file.scenario.seed);
-    let (memory, failures) = sink_and_run(&log, &mut |sink| {
+    let inputs = crate::metrics::MetricsInputs {
+        dt: timing.dt_control,
+        start: metrics_start,
+        goal_frequency: reference.frequency[0].max(reference.frequency[1]),
+        true_inertia: f64::NAN,
+    };
+    let (memory, _) = sink_and_run(file, &inputs, &log, &mut |sink| {
         let out = engine::run(
             &mut plant,
             x0,
@@ -559,8 +565,7 @@ pub fn run(
         robot: file.scenario.robot,
         controller,
         metrics: {
-            let f = reference.frequency[0].max(reference.frequency[1]);
-            let mut m = crate::metrics::carr(&memory, metrics_start, failures, f);
+            let mut m = crate::metrics::of_run(file.scenario.robot, &memory, &inputs);
             model_metrics(&mut m, &models);
             m
         },

@@ -53,7 +53,7 @@ pub struct Prepared {
 }
 
 /// The controller's display name.
-fn display_name(kind: ControllerKind) -> &'static str {
+pub fn display_name(kind: ControllerKind) -> &'static str {
     match kind {
         ControllerKind::Pid => "PID",
         ControllerKind::MracMpc => "MRAC/MPC",
@@ -500,7 +500,16 @@ pub fn run(
     let true_inertia = plant.inertia();
     let x0 = Vector4::new(0.0, 0.0, BASE_PRESSURE, BASE_PRESSURE);
     let mut sensor = SensorNoise::new(noise, file.scenario.seed);
-    let (memory, failures) = sink_and_run(&log, &mut |sink| {
+    let inputs = crate::metrics::MetricsInputs {
+        dt: timing.dt_control,
+        start: metrics_start,
+        goal_frequency: match &reference {
+            Waveform::Sine(s) => s.frequency[0],
+            Waveform::Steps { .. } => 0.0,
+        },
+        true_inertia,
+    };
+    let (memory, _) = sink_and_run(file, &inputs, &log, &mut |sink| {
         let out = match &mut stack {
             Stack::Pid(c) => engine::run(
                 &mut plant,
@@ -536,13 +545,7 @@ pub fn run(
     if let Some(t) = &theta {
         write_theta(file, options, t)?;
     }
-    let metrics = crate::metrics::grub(
-        &memory,
-        timing.dt_control,
-        metrics_start,
-        failures,
-        true_inertia,
-    );
+    let metrics = crate::metrics::of_run(file.scenario.robot, &memory, &inputs);
     Ok(RunOutput {
         name: file.name().to_string(),
         robot: file.scenario.robot,

@@ -108,7 +108,8 @@ pub struct Prepared {
     metrics_start: f64,
 }
 
-fn display_name(kind: ControllerKind) -> &'static str {
+/// The controller's display name.
+pub fn display_name(kind: ControllerKind) -> &'static str {
     match kind {
         ControllerKind::PaperNominal => "Paper nominal (Eq 6)",
         ControllerKind::Nominal => "Nominal + offset-free estimate",
@@ -462,7 +463,16 @@ pub fn run(
     let log = log_path(file, options);
     let topics = topics();
     let mut sensor = SensorNoise::new(noise, file.scenario.seed);
-    let (memory, failures) = sink_and_run(&log, &mut |sink| {
+    let inputs = crate::metrics::MetricsInputs {
+        dt: timing.dt_control,
+        start: metrics_start,
+        goal_frequency: match &reference {
+            Waveform::Sine(s) => s.frequency[0],
+            Waveform::Steps { .. } => 0.0,
+        },
+        true_inertia: f64::NAN,
+    };
+    let (memory, _) = sink_and_run(file, &inputs, &log, &mut |sink| {
         let out = engine::run(
             &mut plant,
             x0,
@@ -485,16 +495,7 @@ pub fn run(
         name: file.name().to_string(),
         robot: file.scenario.robot,
         controller,
-        metrics: crate::metrics::king_louie(
-            &memory,
-            timing.dt_control,
-            metrics_start,
-            failures,
-            match &reference {
-                Waveform::Sine(s) => s.frequency[0],
-                Waveform::Steps { .. } => 0.0,
-            },
-        ),
+        metrics: crate::metrics::of_run(file.scenario.robot, &memory, &inputs),
         memory,
         log,
         theta: if mrac { theta_rows(&theta) } else { Vec::new() },

@@ -177,16 +177,64 @@ fn log_path(file: &ScenarioFile, options: &RunOptions) -> Option<PathBuf> {
     })
 }
 
+/// Name of the metadata record every softctl log carries.
+pub const METADATA: &str = "softctl";
+
+/// The metadata record of a run's log: what made it, and the scenario in full, so that
+/// `softctl review` recomputes the run's metrics from the log alone.
+fn run_metadata(
+    file: &ScenarioFile,
+    inputs: &crate::metrics::MetricsInputs,
+) -> std::collections::BTreeMap<String, String> {
+    let s = &file.scenario;
+    let mut m: std::collections::BTreeMap<String, String> = [
+        ("library", format!("softctl {}", env!("CARGO_PKG_VERSION"))),
+        ("name", file.name().to_string()),
+        ("robot", s.robot.name().to_string()),
+        ("controller", s.controller.kind.name().to_string()),
+        ("seed", s.seed.to_string()),
+        ("scenario", file.to_toml()),
+        ("scenario_file", file.file_name()),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    m.extend(inputs.to_metadata());
+    m
+}
+
 /// Runs the loop into memory and, when a log is wanted, into an MCAP file written
-/// while the run goes.
+/// while the run goes, with the run's metadata, the scenario and (for King Louie) the
+/// URDF attached.
 fn sink_and_run(
+    file: &ScenarioFile,
+    inputs: &crate::metrics::MetricsInputs,
     log: &Option<PathBuf>,
     body: &mut dyn FnMut(&mut dyn crate::engine::Sink) -> Result<usize, LogError>,
 ) -> Result<(Memory, usize), RunError> {
     let mut memory = Memory::default();
     let failures = match log {
         Some(path) => {
-            let mut mcap = crate::engine::McapSink::new(path);
+            let mut mcap = crate::engine::McapSink::new(path)
+                .with_metadata(METADATA, run_metadata(file, inputs))
+                .with_attachment(
+                    &format!("{}.toml", file.name()),
+                    "application/toml",
+                    file.to_toml().into_bytes(),
+                );
+            if file.scenario.robot == RobotKind::KingLouie {
+                let mut urdf = String::new();
+                if softctl_plant::king_louie::KingLouie::default()
+                    .write_urdf(&mut urdf)
+                    .is_ok()
+                {
+                    mcap = mcap.with_attachment(
+                        "king_louie.urdf",
+                        "application/xml",
+                        urdf.into_bytes(),
+                    );
+                }
+            }
             let mut tee = crate::engine::Tee(&mut memory, &mut mcap);
             body(&mut tee)?
         }
@@ -722,5 +770,76 @@ pub fn controller(file: &ScenarioFile) -> Result<Box<dyn AnyController>, RunErro
         RobotKind::Grub => grub::controller(grub::prepare(file, 0)?),
         RobotKind::KingLouie => king_louie::controller(king_louie::prepare(file, 0)?),
         RobotKind::Carr => carr::controller(carr::prepare(file)?),
+    })
+}
+
+/// A run recomputed from its log alone: the metrics of the ticks the log holds, by the
+/// same functions the run used, and how much of the log could be read.
+#[derive(Clone, Debug)]
+pub struct Review {
+    /// The run as its log tells it (`log` is the file reviewed).
+    pub run: RunOutput,
+    /// Messages read.
+    pub messages: usize,
+    /// What stopped the reading of a damaged log (`None`: read to its end).
+    pub damage: Option<String>,
+}
+
+/// Reviews the log at `path` that a softctl run wrote.
+pub fn review(path: &std::path::Path) -> Result<Review, RunError> {
+    let not_ours = |why: String| {
+        RunError::Scenario(ScenarioError::Invalid {
+            file: path.display().to_string(),
+            line: None,
+            key: String::new(),
+            message: why,
+        })
+    };
+    let metadata = crate::log::read_metadata(path).map_err(|e| match e {
+        LogError::Io { .. } => RunError::Log(e),
+        other => not_ours(format!("not an MCAP log: {other}")),
+    })?;
+    let meta = metadata
+        .get(METADATA)
+        .ok_or_else(|| not_ours("not a softctl log (no softctl metadata record)".into()))?;
+    let text = meta
+        .get("scenario")
+        .ok_or_else(|| not_ours("its metadata holds no scenario".into()))?;
+    let mut file = ScenarioFile::parse(text, &[]).map_err(RunError::Scenario)?;
+    if let Some(n) = meta.get("name") {
+        file.scenario.name = Some(n.clone());
+    }
+    let inputs = crate::metrics::MetricsInputs::from_metadata(meta)
+        .ok_or_else(|| not_ours("its metadata lacks the metrics' inputs".into()))?;
+    let contents = crate::log::read_log(path).map_err(|e| match e {
+        LogError::Io { .. } => RunError::Log(e),
+        other => not_ours(other.to_string()),
+    })?;
+    let robot = file.scenario.robot;
+    let topics = match robot {
+        RobotKind::Grub => grub::topics(),
+        RobotKind::KingLouie => king_louie::topics(),
+        RobotKind::Carr => carr::topics(),
+    };
+    let memory = Memory::from_log(topics, &contents);
+    let kind = file.scenario.controller.kind;
+    let controller = match robot {
+        RobotKind::Grub => grub::display_name(kind),
+        RobotKind::KingLouie => king_louie::display_name(kind),
+        RobotKind::Carr => carr::display_name(kind),
+    };
+    Ok(Review {
+        run: RunOutput {
+            name: file.name().to_string(),
+            robot,
+            controller,
+            metrics: crate::metrics::of_run(robot, &memory, &inputs),
+            memory,
+            log: Some(path.to_path_buf()),
+            theta: Vec::new(),
+            dt_control: inputs.dt,
+        },
+        messages: contents.messages,
+        damage: contents.damage,
     })
 }
