@@ -91,6 +91,17 @@ def test_run_grub_mrac_cuts_the_goal_error_of_a_wrong_model():
         (lambda: softctl.run_grub("lqr"), ValueError, "controller must be one of"),
         (lambda: softctl.run_grub(model_inertia=-1.0), ValueError, "model_inertia"),
         (lambda: softctl.run_grub(goals_deg=[0.0, 500.0]), ValueError, "goals_deg"),
+        (lambda: softctl.Grub().simulate([0, .1, 0, 0], [0, 0], duration=1e6), ValueError, "steps"),
+        (lambda: softctl.Grub().simulate([0, .1, 0, 0], [0, 0], duration=100, steps=1), ValueError, "steps"),
+        (lambda: softctl.Grub().simulate([0, 0, 0, 0], [0, 0], duration=1.0, steps=-1), ValueError, "steps"),
+        (lambda: softctl.zoh(np.eye(4), np.zeros((4, 2)), np.zeros(4), 1e6), ValueError, "dt"),
+        (lambda: softctl.run_grub(payload_kg=1e308), ValueError, "payload_kg"),
+        (lambda: softctl.run_grub(seed=-1), ValueError, "seed"),
+        (lambda: softctl.Grub(payload_kg=1e6), ValueError, "payload_kg"),
+        (lambda: softctl.KingLouie(payload_kg=float("inf")), ValueError, "payload_kg"),
+        (lambda: softctl.carr_angles([10, 10, 10, 10]), ValueError, "no pose has these lengths"),
+        (lambda: softctl.carr_angles([0.1, 1, 0.1, 1]), ValueError, "no pose has these lengths"),
+        (lambda: softctl.Grub().derivative(np.zeros((2, 4)), [0, 0]), ValueError, "x must have shape (4,)"),
     ],
 )
 def test_bad_arguments_raise_clear_python_errors(call, exc, words):

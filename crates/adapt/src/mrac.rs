@@ -505,7 +505,7 @@ mod tests {
         let tail_start = steps - (period / dt) as usize;
         for i in 0..steps {
             let t = i as f64 * dt;
-            let goal = if (t / (period / 2.0)) as usize % 2 == 0 {
+            let goal = if ((t / (period / 2.0)) as usize).is_multiple_of(2) {
                 1.0
             } else {
                 -0.5

@@ -431,7 +431,7 @@ mod tests {
         let mut x = Vector4::new(0.0, 0.0, 0.0, 0.0);
         for k in 0..300 {
             let t = k as f64 * dt;
-            let u = if (t * 2.0) as usize % 2 == 0 {
+            let u = if ((t * 2.0) as usize).is_multiple_of(2) {
                 Vector2::new(60_000.0, 20_000.0)
             } else {
                 Vector2::new(20_000.0, 60_000.0)

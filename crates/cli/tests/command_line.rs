@@ -112,6 +112,25 @@ fn every_bad_input_exits_two_naming_the_file_the_line_and_the_key() {
             None,
         ),
         (
+            "a reference model that never moves",
+            GOOD.replace(
+                "kind = \"mpc\"",
+                "kind = \"mrac-mpc\"\n[controller.mrac]\nalpha_per_s = 0.0",
+            )
+            .replace("[controller.mpc]\nhorizon = 20\n", ""),
+            "controller.mrac.alpha_per_s",
+            Some(10),
+        ),
+        (
+            "an absurd RLS guess",
+            GOOD.replace(
+                "kind = \"mpc\"",
+                "kind = \"mpc\"\n[controller.rls]\ninitial_inertia_kg_m2 = 1e-12",
+            ),
+            "controller.rls.initial_inertia_kg_m2",
+            Some(10),
+        ),
+        (
             "goals outside the joint range",
             GOOD.replace("[0, 10]", "[0, 500]"),
             "reference.goals_deg[1]",

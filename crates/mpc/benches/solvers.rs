@@ -128,7 +128,7 @@ fn pressure_limits(rate: f64, joint_limit: f64) -> Limits<2, 1> {
 }
 
 fn steps_between(t: usize, a: f64, b: f64) -> f64 {
-    if (t / 100) % 2 == 0 {
+    if (t / 100).is_multiple_of(2) {
         a
     } else {
         b

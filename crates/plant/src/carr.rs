@@ -103,14 +103,25 @@ fn drot_y(a: f64) -> Matrix3<f64> {
     Matrix3::new(-s, 0.0, c, 0.0, 0.0, 0.0, -c, 0.0, -s)
 }
 
+/// Largest mismatch between the given lengths and those of the pose found, m, for
+/// which forward kinematics calls the lengths reachable (0.1 mm: paper B quotes
+/// lengths to 0.01 mm).
+pub const REACH_TOLERANCE: f64 = 1e-4;
+
 /// Why the forward kinematics failed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 #[non_exhaustive]
 pub enum KinematicsError {
     /// A length was not finite or not positive.
     InvalidLength,
     /// Gauss–Newton did not converge (lengths inconsistent with any pose).
     NoConvergence,
+    /// No pose has these lengths: the best one misses them by `residual` m (largest
+    /// of the four), more than [`REACH_TOLERANCE`].
+    Unreachable {
+        /// The largest length mismatch of the best pose, m.
+        residual: f64,
+    },
 }
 
 impl core::fmt::Display for KinematicsError {
@@ -120,6 +131,11 @@ impl core::fmt::Display for KinematicsError {
                 write!(f, "muscle length is not a finite positive number")
             }
             KinematicsError::NoConvergence => write!(f, "forward kinematics did not converge"),
+            KinematicsError::Unreachable { residual } => write!(
+                f,
+                "no pose has these lengths: the closest misses them by {:.3} mm",
+                residual * 1e3
+            ),
         }
     }
 }
@@ -170,20 +186,23 @@ impl CarrGeometry {
             let step =
                 jtj.try_inverse().ok_or(KinematicsError::NoConvergence)? * (j.transpose() * r);
             theta -= step;
+            if !theta.iter().all(|t| t.is_finite()) {
+                return Err(KinematicsError::NoConvergence);
+            }
             if step.norm() < 1e-14 {
-                return Ok(theta);
+                break;
             }
         }
-        if theta.iter().all(|t| t.is_finite())
-            && self
-                .lengths(&theta)
-                .iter()
-                .zip(lengths)
-                .all(|(a, b)| (a - b).abs() < 1e-6)
-        {
+        let residual = self
+            .lengths(&theta)
+            .iter()
+            .zip(lengths)
+            .map(|(a, b)| libm::fabs(a - b))
+            .fold(0.0, f64::max);
+        if residual <= REACH_TOLERANCE {
             Ok(theta)
         } else {
-            Err(KinematicsError::NoConvergence)
+            Err(KinematicsError::Unreachable { residual })
         }
     }
 }
@@ -459,6 +478,21 @@ mod tests {
             g.angles(&[0.5, -1.0, 0.5, 0.5]),
             Err(KinematicsError::InvalidLength)
         );
+        // Lengths no pose has: four equal 10 m lengths (level's are 0.558 m) and an
+        // alternating pattern; the error gives the mismatch of the closest pose.
+        for lengths in [[10.0; 4], [0.1, 1.0, 0.1, 1.0]] {
+            match g.angles(&lengths) {
+                Err(KinematicsError::Unreachable { residual }) => {
+                    assert!(residual > 0.1, "{lengths:?}: {residual}")
+                }
+                other => panic!("{lengths:?}: {other:?}"),
+            }
+        }
+        // Lengths of a real pose, rounded to 0.01 mm as paper B prints them, are reached.
+        let l = g
+            .lengths(&Vector2::new(0.2, 0.0))
+            .map(|v| (v * 1e5).round() / 1e5);
+        assert!((g.angles(&l).unwrap()[0] - 0.2).abs() < 1e-3);
     }
 
     #[test]

@@ -34,8 +34,44 @@ where
     })
 }
 
+/// `ValueError` if `a` is an array whose number of dimensions is not `ndim` (numpy's
+/// own conversion would raise a confusing `TypeError`).
+fn check_ndim(name: &str, a: &Bound<'_, PyAny>, ndim: usize, expected: &str) -> PyResult<()> {
+    if let Ok(shape) = a.getattr("shape").and_then(|s| s.extract::<Vec<usize>>()) {
+        if shape.len() != ndim {
+            return Err(PyValueError::new_err(format!(
+                "{name} must have shape {expected}, got {shape:?}"
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// A payload argument: finite, in 0–`softctl_cli::robots::MAX_PAYLOAD_KG` kg (the range
+/// every entry point accepts).
+fn payload_arg(name: &str, v: f64) -> PyResult<f64> {
+    let max = softctl_cli::robots::MAX_PAYLOAD_KG;
+    if !(v.is_finite() && (0.0..=max).contains(&v)) {
+        return Err(PyValueError::new_err(format!(
+            "{name} must be a mass in 0–{max} kg, got {v}"
+        )));
+    }
+    Ok(v)
+}
+
+/// A non-negative integer argument (a seed, a count) given as a Python int.
+fn count_arg(name: &str, v: i64, min: i64) -> PyResult<u64> {
+    if v < min {
+        return Err(PyValueError::new_err(format!(
+            "{name} must be an integer ≥ {min}, got {v}"
+        )));
+    }
+    Ok(v as u64)
+}
+
 /// A length-`N` vector argument, checked for shape and finiteness.
 fn vector<const N: usize>(name: &str, a: &Vec1<'_>) -> PyResult<SVector<f64, N>> {
+    check_ndim(name, a, 1, &format!("({N},)"))?;
     let a: PyArrayLike1<'_, f64, AllowTypeChange> = float_array(name, a)?;
     let v = a.as_array();
     if v.len() != N {
@@ -57,6 +93,7 @@ fn matrix<const R: usize, const C: usize>(
     name: &str,
     a: &Mat2<'_>,
 ) -> PyResult<SMatrix<f64, R, C>> {
+    check_ndim(name, a, 2, &format!("({R}, {C})"))?;
     let a: PyArrayLike2<'_, f64, AllowTypeChange> = float_array(name, a)?;
     let m = a.as_array();
     if m.shape() != [R, C] {
@@ -118,12 +155,7 @@ impl Grub {
     #[new]
     #[pyo3(signature = (payload_kg = softctl_plant::grub::PAPER_PAYLOAD_KG))]
     fn new(payload_kg: f64) -> PyResult<Self> {
-        let payload = scalar("payload_kg", payload_kg, false)?;
-        if payload < 0.0 {
-            return Err(PyValueError::new_err(format!(
-                "payload_kg must be ≥ 0, got {payload}"
-            )));
-        }
+        let payload = payload_arg("payload_kg", payload_kg)?;
         Ok(Grub {
             model: GrubModel::new(GrubParams {
                 payload,
@@ -169,18 +201,34 @@ impl Grub {
         x0: Vec1<'py>,
         u: Vec1<'py>,
         duration: f64,
-        steps: usize,
+        steps: i64,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let (x0, u) = (vector::<4>("x0", &x0)?, vector::<2>("u", &u)?);
         let duration = scalar("duration", duration, true)?;
-        if steps == 0 {
-            return Err(PyValueError::new_err("steps must be ≥ 1"));
+        let steps = count_arg("steps", steps, 1)? as usize;
+        let h = duration / steps as f64;
+        if h > GRUB_MAX_STEP {
+            return Err(PyValueError::new_err(format!(
+                "duration / steps = {h} s: RK4 on the Grub is stable and accurate for steps up to {GRUB_MAX_STEP} s; raise steps to at least {}",
+                (duration / GRUB_MAX_STEP).ceil()
+            )));
         }
         let model = self.model;
         let x = py.detach(|| simulate_hold(&model, 0.0, &x0, &u, duration, steps));
+        if !x.iter().all(|v| v.is_finite()) {
+            return Err(PyValueError::new_err(
+                "x0, u: the state left the model's range (it is not finite)",
+            ));
+        }
         Ok(to_py1(py, &x))
     }
 }
+
+/// Largest RK4 step `Grub.simulate` takes, s (assumed: the stiffest mode, the ±120°
+/// end stop of 200 N·m/rad on the unloaded link's 0.008 kg·m², is ≈160 rad/s, and RK4
+/// is stable for `h ω < 2.8`; 0.01 s keeps a margin and the 1 kHz truth's accuracy
+/// within 1e-6 rad over a step response).
+const GRUB_MAX_STEP: f64 = 0.01;
 
 /// King Louie: paper A's 4-DoF inflatable arm. State `[q̇₁…₄, q₁…₄, p⁺₁…₄, p⁻₁…₄]`,
 /// input `[p⁺_des,1…4, p⁻_des,1…4]` (Pa).
@@ -209,12 +257,7 @@ impl KingLouie {
 
     #[setter]
     fn set_payload_kg(&mut self, payload_kg: f64) -> PyResult<()> {
-        let m = scalar("payload_kg", payload_kg, false)?;
-        if m < 0.0 {
-            return Err(PyValueError::new_err(format!(
-                "payload_kg must be ≥ 0, got {m}"
-            )));
-        }
+        let m = payload_arg("payload_kg", payload_kg)?;
         self.model.set_payload(m);
         Ok(())
     }
@@ -316,6 +359,16 @@ fn zoh<'py>(
                 d: vector::<$nx>("d", &d)?,
             };
             let z = softctl_plant::zoh(&m, dt);
+            let finite =
+                z.a.iter()
+                    .chain(z.b.iter())
+                    .chain(z.d.iter())
+                    .all(|v| v.is_finite());
+            if !finite {
+                return Err(PyValueError::new_err(format!(
+                    "dt: e^(A·dt) overflows for dt = {dt} (‖A‖·dt too large for doubles)"
+                )));
+            }
             return Ok((to_py2(py, &z.a), to_py2(py, &z.b), to_py1(py, &z.d)));
         }};
     }
@@ -697,11 +750,11 @@ fn default_grub(
 #[pyo3(signature = (seed = 1, mcap_path = None))]
 fn run_default<'py>(
     py: Python<'py>,
-    seed: u64,
+    seed: i64,
     mcap_path: Option<std::path::PathBuf>,
 ) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
     let log = mcap_path.is_some();
-    let file = default_grub(seed, mcap_path)?;
+    let file = default_grub(count_arg("seed", seed, 0)?, mcap_path)?;
     let r = run_file(py, &file, log)?;
     grub_run_to_py(py, &r)
 }
@@ -730,11 +783,13 @@ fn run_grub<'py>(
     model_inertia: f64,
     goals_deg: Option<Vec<f64>>,
     hold_s: f64,
-    seed: u64,
+    seed: i64,
     rls_initial_inertia: Option<f64>,
     mcap_path: Option<std::path::PathBuf>,
 ) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
     use softctl_cli::scenario::{ControllerKind, GoalRow, RlsSection};
+    let seed = count_arg("seed", seed, 0)?;
+    let payload_kg = payload_arg("payload_kg", payload_kg)?;
     let kind = match controller {
         "pid" => ControllerKind::Pid,
         "mpc" => ControllerKind::Mpc,

@@ -144,10 +144,13 @@ fn model(file: &ScenarioFile) -> Check<Grub> {
 fn inertia_estimate(file: &ScenarioFile, truth: &Grub) -> Check<Option<InertiaEstimateSettings>> {
     match &file.scenario.controller.rls {
         Some(r) => {
-            let i0 = positive(
-                "controller.rls.initial_inertia_kg_m2",
-                r.initial_inertia_kg_m2,
-            )?;
+            let i0 = r.initial_inertia_kg_m2;
+            if !(i0.is_finite() && (1e-4..=100.0).contains(&i0)) {
+                return Err(FieldError::new(
+                    "controller.rls.initial_inertia_kg_m2",
+                    format!("must be a guess in 1e-4–100 kg·m² (the Grub's is 0.01–0.1), got {i0}"),
+                ));
+            }
             Ok(Some(InertiaEstimateSettings {
                 model: *truth,
                 initial: i0,
@@ -280,7 +283,8 @@ pub(super) fn mrac_keys<const J: usize, const L: usize>(
     m: &crate::scenario::MracSection,
 ) -> Check<()> {
     if let Some(a) = m.alpha_per_s {
-        mrac.alpha = nalgebra::SVector::repeat(non_negative("controller.mrac.alpha_per_s", a)?);
+        // α = 0 would freeze the reference model at its start: q_ref never moves.
+        mrac.alpha = nalgebra::SVector::repeat(positive("controller.mrac.alpha_per_s", a)?);
     }
     if let Some(g) = &m.gamma {
         mrac.gamma = gain_matrix("controller.mrac.gamma", g)?;
