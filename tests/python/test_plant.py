@@ -224,3 +224,22 @@ def test_run_many_and_read_log_give_the_runs(tmp_path):
     assert not part.complete and 0 < part.messages < log.messages
     with pytest.raises(OSError):
         softctl.read_log(tmp_path / "missing.mcap")
+
+
+def test_a_sweep_gives_one_row_per_point_and_fails_bad_points_alone():
+    text = """
+base = "grub/default"
+[grid]
+"plant.payload_lb" = [3.0, 2.0, -1.0]
+duration_s = [4.0]
+"""
+    table = softctl.sweep(text, jobs=2)
+    rows = table["point"] if isinstance(table, dict) else table["point"].to_numpy()
+    assert list(rows) == [0, 1, 2]
+    status = list(table["status"])
+    assert status[:2] == ["ok", "ok"] and "plant.payload_lb" in status[2]
+    goal = np.asarray(table["goal_error_rad"], dtype=float)
+    assert np.isfinite(goal[:2]).all() and np.isnan(goal[2])
+    # The same points run alone give the same numbers.
+    alone = softctl.run("grub/default", log=False, overrides=["plant.payload_lb=2.0", "duration_s=4.0"])
+    assert goal[1] == alone.metrics["goal_error_rad"]

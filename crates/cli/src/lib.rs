@@ -17,6 +17,7 @@ pub mod metrics;
 pub mod robots;
 pub mod scenario;
 pub mod shipped;
+pub mod sweep;
 
 pub use robots::{check, run, run_many, Metrics, RunError, RunOptions, RunOutput};
 pub use scenario::{Override, Scenario, ScenarioError, ScenarioFile};

@@ -72,6 +72,18 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Runs a sweep: a base scenario over a grid or list of overrides, every point in
+    /// parallel; writes one row of metrics per point to `DIR/<sweep>.csv`.
+    Sweep {
+        /// The sweep file (see `sweeps/README.md`).
+        file: PathBuf,
+        /// Folder of the table and of the points' logs (default `runs`).
+        #[arg(short = 'o', long = "out-dir")]
+        out_dir: Option<PathBuf>,
+        /// Parallel runs (default: the sweep's `jobs`, else the cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+    },
     /// Lists the shipped scenarios, one line each.
     Scenarios,
     /// Prints the King Louie arm as URDF (for Foxglove, RViz and other tools).
@@ -268,6 +280,44 @@ fn real_main(command: Command) -> Result<(), Failure> {
                 }
                 None => Ok(()),
             }
+        }
+        Command::Sweep {
+            file,
+            out_dir,
+            jobs,
+        } => {
+            let sweep =
+                softctl_cli::sweep::Sweep::load(&file).map_err(|e| Failure(2, e.to_string()))?;
+            let dir = out_dir.unwrap_or_else(|| PathBuf::from("runs"));
+            let stem = file
+                .file_stem()
+                .map_or("sweep".into(), |s| s.to_string_lossy().into_owned());
+            let table_path = dir.join(format!("{stem}.csv"));
+            prepare_log(&table_path)?;
+            let start = Instant::now();
+            let table = sweep
+                .run(Some(&dir), jobs)
+                .map_err(|e| Failure(2, e.to_string()))?;
+            std::fs::write(&table_path, table.csv())
+                .map_err(|e| Failure(1, format!("{}: {e}", table_path.display())))?;
+            let status = table
+                .columns
+                .iter()
+                .position(|c| c == "status")
+                .unwrap_or(0);
+            let failed = table.rows.iter().filter(|r| r[status] != "ok").count();
+            say!(
+                "{}: {} points ({} failed) in {:.1} s; table: {}",
+                file.display(),
+                table.rows.len(),
+                failed,
+                start.elapsed().as_secs_f64(),
+                table_path.display()
+            );
+            for r in table.rows.iter().filter(|r| r[status] != "ok") {
+                say!("  point {}: {}", r[0], r[status]);
+            }
+            Ok(())
         }
         Command::Scenarios => {
             for (path, text) in shipped::SHIPPED {

@@ -855,7 +855,7 @@ impl ScenarioFile {
             line,
             key: error.key,
             message: if from_cli {
-                format!("{} (set on the command line)", error.message)
+                format!("{} (set by --set or a sweep)", error.message)
             } else {
                 error.message
             },
@@ -1086,7 +1086,7 @@ hold_s = 5
         );
         assert_eq!(f.scenario.plant.payload_lb, Some(1.0));
         let e = f.locate(FieldError::new("plant.payload_lb", "too heavy"));
-        assert!(e.to_string().contains("(set on the command line)"), "{e}");
+        assert!(e.to_string().contains("(set by --set or a sweep)"), "{e}");
         assert!("novalue".parse::<Override>().is_err());
     }
 }

@@ -168,7 +168,7 @@ fn every_bad_input_exits_two_naming_the_file_the_line_and_the_key() {
     let (code, _, err) = softctl(&["check", &good, "--set", "plant.payload_kg=-3"]);
     assert_eq!(code, 2, "{err}");
     assert!(
-        err.contains("plant.payload_kg") && err.contains("command line"),
+        err.contains("plant.payload_kg") && err.contains("--set"),
         "{err}"
     );
     let (code, _, err) = softctl(&["check", &good, "--set", "novalue"]);

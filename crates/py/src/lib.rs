@@ -675,6 +675,31 @@ fn read_log_file<'py>(
     Ok(d)
 }
 
+/// Runs a sweep (a file or sweep TOML text) and returns its table as `(columns,
+/// rows)` of strings, the GIL released.
+#[pyfunction]
+#[pyo3(signature = (sweep, jobs = None))]
+fn sweep_table(
+    py: Python<'_>,
+    sweep: &str,
+    jobs: Option<usize>,
+) -> PyResult<(Vec<String>, Vec<Vec<String>>)> {
+    use softctl_cli::sweep::Sweep;
+    let parsed = if sweep.contains('\n') || sweep.contains('=') {
+        Sweep::parse(sweep, "<sweep>", std::path::Path::new(""))
+    } else {
+        Sweep::load(std::path::Path::new(sweep))
+    }
+    .map_err(|e| PyValueError::new_err(format!("sweep: {e}")))?;
+    if jobs == Some(0) {
+        return Err(PyValueError::new_err("jobs must be ≥ 1"));
+    }
+    let table = py
+        .detach(|| parsed.run(None, jobs))
+        .map_err(|e| PyValueError::new_err(format!("sweep: {e}")))?;
+    Ok((table.columns, table.rows))
+}
+
 /// The shipped scenarios as `[(name, summary)]`.
 #[pyfunction]
 fn scenarios() -> Vec<(String, String)> {
@@ -844,6 +869,7 @@ fn _softctl(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run_many_scenarios, m)?)?;
     m.add_function(wrap_pyfunction!(controller, m)?)?;
     m.add_function(wrap_pyfunction!(read_log_file, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep_table, m)?)?;
     m.add_class::<Controller>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

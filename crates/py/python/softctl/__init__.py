@@ -5,6 +5,8 @@ their exact zero-order-hold discretisation, and closed-loop runs. Everything is 
 pascals, radians, metres, seconds.
 """
 
+import numpy as np
+
 from softctl._softctl import (
     Grub,
     KingLouie,
@@ -18,6 +20,7 @@ from softctl._softctl import (
     run_many_scenarios,
     run_scenario,
     scenarios,
+    sweep_table,
     zoh,
 )
 from softctl._softctl import controller as _controller
@@ -125,6 +128,31 @@ def read_log(path):
     return Log(read_log_file(os.fspath(path)))
 
 
+def sweep(sweep, jobs=None):
+    """Runs a sweep (a file or sweep TOML text, see ``sweeps/README.md``) in parallel in
+    Rust and returns its table: a pandas DataFrame if pandas is installed, else a dict
+    of columns (numpy float arrays for the metrics, lists of strings for ``point``'s
+    keys and ``status``)."""
+    import os
+
+    columns, rows = sweep_table(os.fspath(sweep) if isinstance(sweep, os.PathLike) else sweep, jobs=jobs)
+    status = columns.index("status")
+    table = {}
+    for k, name in enumerate(columns):
+        cells = [r[k] for r in rows]
+        if name == "point":
+            table[name] = np.array([int(c) for c in cells])
+        elif k <= status:
+            table[name] = cells
+        else:
+            table[name] = np.array([float(c) if c else np.nan for c in cells])
+    try:
+        import pandas
+    except ImportError:
+        return table
+    return pandas.DataFrame(table)
+
+
 def run(scenario, log=True, overrides=None):
     """Runs a scenario: a path to a file, a shipped scenario's name (``softctl.scenarios()``),
     TOML text, or a dict of the same keys. ``overrides`` is a list of ``"key.path=value"``
@@ -157,5 +185,6 @@ __all__ = [
     "run_default",
     "run_grub",
     "scenarios",
+    "sweep",
     "zoh",
 ]

@@ -1,0 +1,391 @@
+//! Sweeps: one base scenario run over a grid (every combination) or a list of key
+//! overrides, every point in parallel, one row of metrics per point.
+//!
+//! ```toml
+//! base = "king_louie/steps_nominal_3lb"   # a scenario file (relative to this one) or a shipped name
+//! jobs = 2                                 # optional: parallel runs (default: the cores)
+//! log = false                              # optional: one MCAP log per point (default off)
+//!
+//! [grid]                                   # every combination of these keys' values
+//! "plant.payload_lb" = [0.0, 1.5, 3.0]
+//! "controller.kind" = ["nominal", "mrac-mpc"]
+//!
+//! [[points]]                               # and/or explicit points: a table of overrides each
+//! "plant.payload_lb" = 0.75
+//! seed = 4
+//! ```
+//!
+//! The table has a column `point`, one per swept key (its value as TOML), `status`
+//! (`ok`, or the error of a point that failed: a bad override fails its own row only),
+//! and one column per metric, in the order the first run that has it names them.
+
+use crate::robots::{run_many, RunOptions};
+use crate::scenario::{Override, ScenarioError, ScenarioFile};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// A sweep file.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepFile {
+    /// The base scenario: a file (relative to the sweep file) or a shipped name.
+    pub base: String,
+    /// Parallel runs (default: the cores).
+    #[serde(default)]
+    pub jobs: Option<usize>,
+    /// Write one log per point (default false).
+    #[serde(default)]
+    pub log: bool,
+    /// Keys and the values each takes; every combination is a point.
+    #[serde(default)]
+    pub grid: toml::Table,
+    /// Explicit points, each a table of `key = value` overrides.
+    #[serde(default)]
+    pub points: Vec<toml::Table>,
+}
+
+/// One point: its overrides.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Point {
+    /// `(key, value)` pairs applied to the base.
+    pub overrides: Vec<(String, toml::Value)>,
+}
+
+/// The table of a sweep: one row per point.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Table {
+    /// Column names: `point`, the swept keys, `status`, then the metrics.
+    pub columns: Vec<String>,
+    /// Rows of cells, as text (numbers in Rust's shortest round-trip form; NaN empty).
+    pub rows: Vec<Vec<String>>,
+}
+
+impl Table {
+    /// The table as CSV (RFC 4180 quoting).
+    pub fn csv(&self) -> String {
+        let quote = |c: &str| {
+            if c.contains([',', '"', '\n']) {
+                format!("\"{}\"", c.replace('"', "\"\""))
+            } else {
+                c.to_string()
+            }
+        };
+        let mut out = String::new();
+        for row in std::iter::once(&self.columns).chain(&self.rows) {
+            let cells: Vec<String> = row.iter().map(|c| quote(c)).collect();
+            out.push_str(&cells.join(","));
+            out.push('\n');
+        }
+        out
+    }
+
+    /// The column named `name`, as numbers (NaN where a cell is not one).
+    pub fn column(&self, name: &str) -> Option<Vec<f64>> {
+        let k = self.columns.iter().position(|c| c == name)?;
+        Some(
+            self.rows
+                .iter()
+                .map(|r| r[k].parse().unwrap_or(f64::NAN))
+                .collect(),
+        )
+    }
+}
+
+/// Why a sweep file cannot be run.
+#[derive(Debug, thiserror::Error)]
+pub enum SweepError {
+    /// The file cannot be read.
+    #[error("{file}: {source}")]
+    Io {
+        /// The file.
+        file: String,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// The file is not a sweep.
+    #[error("{file}: {message}")]
+    Invalid {
+        /// The file.
+        file: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// The base scenario is wrong.
+    #[error(transparent)]
+    Base(#[from] ScenarioError),
+}
+
+/// A sweep read and expanded into its points.
+#[derive(Clone, Debug)]
+pub struct Sweep {
+    /// The sweep file's settings.
+    pub file: SweepFile,
+    /// The base scenario's path as given to the loader.
+    pub base: PathBuf,
+    /// The swept keys, in the order of the grid, then the points' new keys.
+    pub keys: Vec<String>,
+    /// Every point.
+    pub points: Vec<Point>,
+}
+
+impl Sweep {
+    /// Reads the sweep at `path`.
+    pub fn load(path: &Path) -> Result<Self, SweepError> {
+        let text = std::fs::read_to_string(path).map_err(|source| SweepError::Io {
+            file: path.display().to_string(),
+            source,
+        })?;
+        let dir = path.parent().unwrap_or(Path::new(""));
+        Self::parse(&text, &path.display().to_string(), dir)
+    }
+
+    /// Parses sweep text; a relative base resolves against `dir`.
+    pub fn parse(text: &str, name: &str, dir: &Path) -> Result<Self, SweepError> {
+        let invalid = |message: String| SweepError::Invalid {
+            file: name.to_string(),
+            message,
+        };
+        let file: SweepFile = toml::from_str(text).map_err(|e| {
+            let line = e
+                .span()
+                .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+            invalid(match line {
+                Some(l) => format!("line {l}: {}", e.message().trim()),
+                None => e.message().trim().to_string(),
+            })
+        })?;
+        let base = {
+            let p = PathBuf::from(&file.base);
+            let local = dir.join(&p);
+            if p.is_relative() && local.exists() {
+                local
+            } else {
+                p
+            }
+        };
+        let mut keys: Vec<String> = file.grid.keys().cloned().collect();
+        // The grid: every combination, the first key slowest.
+        let mut points = vec![Point {
+            overrides: Vec::new(),
+        }];
+        for (key, values) in &file.grid {
+            let values = match values {
+                toml::Value::Array(a) if !a.is_empty() => a.clone(),
+                _ => {
+                    return Err(invalid(format!(
+                        "grid.{key}: must be a non-empty list of values"
+                    )))
+                }
+            };
+            points = points
+                .into_iter()
+                .flat_map(|p| {
+                    values.iter().map(move |v| {
+                        let mut o = p.overrides.clone();
+                        o.push((key.clone(), v.clone()));
+                        Point { overrides: o }
+                    })
+                })
+                .collect();
+        }
+        if file.grid.is_empty() {
+            points.clear();
+        }
+        for table in &file.points {
+            for k in table.keys() {
+                if !keys.contains(k) {
+                    keys.push(k.clone());
+                }
+            }
+            points.push(Point {
+                overrides: table.iter().map(|(k, v)| (k.clone(), v.clone())).collect(),
+            });
+        }
+        if points.is_empty() {
+            return Err(invalid("no points: give a [grid] or [[points]]".into()));
+        }
+        Ok(Sweep {
+            file,
+            base,
+            keys,
+            points,
+        })
+    }
+
+    /// Runs every point (logs into `out_dir` if the sweep logs) and returns the table.
+    pub fn run(&self, out_dir: Option<&Path>, jobs: Option<usize>) -> Result<Table, SweepError> {
+        // The base must load on its own; a point's overrides may still break it.
+        ScenarioFile::load(&self.base, &[])?;
+        let mut files = Vec::new();
+        let mut broken: Vec<Option<String>> = Vec::new();
+        for (i, p) in self.points.iter().enumerate() {
+            let sets: Vec<Override> = p
+                .overrides
+                .iter()
+                .map(|(k, v)| Override {
+                    key: k.clone(),
+                    value: v.clone(),
+                })
+                .collect();
+            match ScenarioFile::load(&self.base, &sets).and_then(|mut f| {
+                let name = format!("{}-{i:04}", f.name());
+                f.scenario.name = Some(name);
+                crate::check(&f).map_err(|e| match e {
+                    crate::RunError::Scenario(s) => s,
+                    other => ScenarioError::Invalid {
+                        file: f.file_name(),
+                        line: None,
+                        key: String::new(),
+                        message: other.to_string(),
+                    },
+                })?;
+                Ok(f)
+            }) {
+                Ok(f) => {
+                    files.push(f);
+                    broken.push(None);
+                }
+                Err(e) => broken.push(Some(e.to_string())),
+            }
+        }
+        let options = RunOptions {
+            out_dir: out_dir.map(Path::to_path_buf),
+            no_log: !self.file.log,
+        };
+        let jobs = jobs
+            .or(self.file.jobs)
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+        let mut results = run_many(&files, &options, jobs, &|_, _| {}).into_iter();
+        let mut columns: Vec<String> = vec!["point".into()];
+        columns.extend(self.keys.iter().cloned());
+        columns.push("status".into());
+        let mut metric_names: Vec<String> = Vec::new();
+        let mut rows_metrics = Vec::new();
+        for b in &broken {
+            let r = match b {
+                Some(e) => Err(e.clone()),
+                None => results
+                    .next()
+                    .unwrap_or_else(|| Err(crate::RunError::Runtime("missing".into())))
+                    .map_err(|e| e.to_string()),
+            };
+            if let Ok(out) = &r {
+                for (k, _) in &out.metrics.0 {
+                    if !metric_names.contains(k) {
+                        metric_names.push(k.clone());
+                    }
+                }
+            }
+            rows_metrics.push(r.map(|out| out.metrics));
+        }
+        columns.extend(metric_names.iter().cloned());
+        let number = |v: f64| {
+            if v.is_nan() {
+                String::new()
+            } else {
+                format!("{v:?}")
+            }
+        };
+        let rows = self
+            .points
+            .iter()
+            .zip(rows_metrics)
+            .enumerate()
+            .map(|(i, (p, r))| {
+                let mut row = vec![i.to_string()];
+                for k in &self.keys {
+                    row.push(
+                        p.overrides
+                            .iter()
+                            .find(|(pk, _)| pk == k)
+                            .map(|(_, v)| match v {
+                                toml::Value::String(s) => s.clone(),
+                                other => other.to_string(),
+                            })
+                            .unwrap_or_default(),
+                    );
+                }
+                match r {
+                    Ok(m) => {
+                        row.push("ok".into());
+                        for name in &metric_names {
+                            row.push(m.get(name).map(number).unwrap_or_default());
+                        }
+                    }
+                    Err(e) => {
+                        row.push(e);
+                        row.extend(metric_names.iter().map(|_| String::new()));
+                    }
+                }
+                row
+            })
+            .collect();
+        Ok(Table { columns, rows })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_grid_expands_to_every_combination_and_points_add_rows() {
+        let s = Sweep::parse(
+            r#"
+base = "grub/default"
+[grid]
+"plant.payload_lb" = [0.0, 1.0, 3.0]
+seed = [1, 2]
+[[points]]
+"controller.kind" = "pid"
+"#,
+            "<sweep>",
+            Path::new(""),
+        )
+        .unwrap();
+        assert_eq!(s.points.len(), 7);
+        assert_eq!(s.keys, ["plant.payload_lb", "seed", "controller.kind"]);
+        assert_eq!(
+            s.points[3].overrides,
+            [
+                ("plant.payload_lb".to_string(), toml::Value::Float(1.0)),
+                ("seed".to_string(), toml::Value::Integer(2))
+            ]
+        );
+        assert!(Sweep::parse("base = \"x\"", "<s>", Path::new("")).is_err());
+        let e = Sweep::parse("base = \"x\"\n[grid]\nseed = 3", "<s>", Path::new("")).unwrap_err();
+        assert!(e.to_string().contains("grid.seed"), "{e}");
+    }
+
+    #[test]
+    fn a_bad_point_fails_its_row_only_and_the_table_is_csv() {
+        let s = Sweep::parse(
+            r#"
+base = "grub/default"
+[grid]
+"plant.payload_lb" = [3.0, -1.0]
+"duration_s" = [2.0]
+"#,
+            "<sweep>",
+            Path::new(""),
+        )
+        .unwrap();
+        let t = s.run(None, Some(2)).unwrap();
+        assert_eq!(t.rows.len(), 2);
+        let status = t.columns.iter().position(|c| c == "status").unwrap();
+        assert_eq!(t.rows[0][status], "ok");
+        assert!(
+            t.rows[1][status].contains("plant.payload_lb"),
+            "{:?}",
+            t.rows[1]
+        );
+        let goal = t.column("goal_error_rad").unwrap();
+        assert!(goal[0].is_finite() && goal[1].is_nan());
+        let csv = t.csv();
+        assert!(
+            csv.starts_with("point,plant.payload_lb,duration_s,status,"),
+            "{csv}"
+        );
+        assert_eq!(csv.lines().count(), 3);
+    }
+}
