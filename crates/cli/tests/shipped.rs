@@ -276,3 +276,19 @@ hold_s = 4.0
         "link 4's Ω never moved"
     );
 }
+
+#[test]
+fn the_shipped_sweeps_parse_and_name_shipped_bases() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../sweeps");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let sweep = softctl_cli::sweep::Sweep::load(&path).unwrap();
+            assert!(sweep.points.len() >= 2, "{}", path.display());
+            ScenarioFile::load(&sweep.base, &[]).unwrap();
+            n += 1;
+        }
+    }
+    assert!(n >= 2);
+}
