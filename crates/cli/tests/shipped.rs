@@ -292,3 +292,44 @@ fn the_shipped_sweeps_parse_and_name_shipped_bases() {
     }
     assert!(n >= 2);
 }
+
+#[test]
+fn theta_out_and_theta0_file_round_trip() {
+    let dir = std::env::temp_dir().join(format!("softctl-theta-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let theta = dir.join("theta.json");
+    let text = |extra: &str| {
+        format!(
+            r#"
+robot = "grub"
+duration_s = 6.0
+[controller]
+kind = "mrac-mpc"
+[controller.mrac]
+{extra}
+[reference]
+kind = "steps"
+goals_deg = [0, 20]
+hold_s = 3.0
+[log]
+mcap = false
+theta_out = {:?}
+"#,
+            theta.display().to_string()
+        )
+    };
+    let options = RunOptions {
+        out_dir: None,
+        no_log: false,
+    };
+    let first = run(&ScenarioFile::parse(&text(""), &[]).unwrap(), &options).unwrap();
+    assert!(first.theta[0].iter().any(|v| *v != 0.0));
+    // A second run started from the file, with Γ = σ = 0, keeps that θ and writes it back.
+    let again = text(&format!(
+        "gamma = 0.0\nsigma = 0.0\ntheta0_file = {:?}",
+        theta.display().to_string()
+    ));
+    let second = run(&ScenarioFile::parse(&again, &[]).unwrap(), &options).unwrap();
+    assert_eq!(second.theta, first.theta);
+    std::fs::remove_dir_all(dir).unwrap();
+}
