@@ -248,6 +248,9 @@ pub struct McapSink {
     metadata: Vec<(String, std::collections::BTreeMap<String, String>)>,
     /// Attachments `(name, media type, bytes)` written when the log opens.
     attachments: Vec<(String, String, Vec<u8>)>,
+    /// The robot's 3D frames from the state row, written each tick on `frames_topic`.
+    frames: Option<(String, FrameFn)>,
+    frames_channel: Option<Channel>,
 }
 
 impl McapSink {
@@ -260,7 +263,16 @@ impl McapSink {
             next_flush: 1.0,
             metadata: Vec::new(),
             attachments: Vec::new(),
+            frames: None,
+            frames_channel: None,
         }
+    }
+
+    /// Writes the robot's frames (`foxglove.FrameTransforms`) on `topic` each tick,
+    /// computed by `frames` from the state row.
+    pub fn with_frames(mut self, topic: &str, frames: FrameFn) -> Self {
+        self.frames = Some((topic.to_string(), frames));
+        self
     }
 
     /// Adds a metadata record written when the log opens.
@@ -305,6 +317,13 @@ impl Sink for McapSink {
             self.channels
                 .push(log.channel(&t.name, &t.schema, &fields)?);
         }
+        if let Some((topic, _)) = &self.frames {
+            self.frames_channel = Some(log.json_channel(
+                topic,
+                "foxglove.FrameTransforms",
+                &frame_transforms_schema(),
+            )?);
+        }
         self.log = Some(log);
         Ok(())
     }
@@ -315,6 +334,11 @@ impl Sink for McapSink {
         };
         for (c, r) in self.channels.iter().zip(rows) {
             log.write(*c, t, r)?;
+        }
+        if let (Some((_, frames)), Some(c), Some(state)) =
+            (&self.frames, self.frames_channel, rows.first())
+        {
+            log.write_json(c, t, &frame_transforms_json(t, &frames(state)))?;
         }
         if t >= self.next_flush {
             log.flush()?;
@@ -329,6 +353,89 @@ impl Sink for McapSink {
             None => Ok(()),
         }
     }
+}
+
+/// A frame of a robot's 3D view: `child` in `parent` by a translation (m) and a
+/// rotation (unit quaternion `[x, y, z, w]`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Frame {
+    /// Parent frame, e.g. `world`.
+    pub parent: &'static str,
+    /// This frame, e.g. `link2`.
+    pub child: &'static str,
+    /// Origin of `child` in `parent`, m.
+    pub translation: [f64; 3],
+    /// Orientation of `child` in `parent`, `[x, y, z, w]`.
+    pub rotation: [f64; 4],
+}
+
+/// The unit quaternion `[x, y, z, w]` of a rotation matrix.
+pub fn quaternion(r: &nalgebra::Matrix3<f64>) -> [f64; 4] {
+    let q = nalgebra::UnitQuaternion::from_matrix(r);
+    [q.i, q.j, q.k, q.w]
+}
+
+/// The robot's frames from its state row (the `/…/state` topic's values).
+pub type FrameFn = Box<dyn Fn(&[f64]) -> Vec<Frame> + Send>;
+
+/// `foxglove.FrameTransforms` in JSON Schema, as Foxglove's 3D panel reads it.
+pub fn frame_transforms_schema() -> serde_json::Value {
+    let vector = |keys: &[&str]| {
+        let props: serde_json::Map<String, serde_json::Value> = keys
+            .iter()
+            .map(|k| (k.to_string(), serde_json::json!({ "type": "number" })))
+            .collect();
+        serde_json::json!({ "type": "object", "properties": props })
+    };
+    serde_json::json!({
+        "title": "foxglove.FrameTransforms",
+        "description": "An array of FrameTransform messages",
+        "type": "object",
+        "properties": {
+            "transforms": {
+                "type": "array",
+                "items": {
+                    "title": "foxglove.FrameTransform",
+                    "type": "object",
+                    "properties": {
+                        "timestamp": {
+                            "type": "object",
+                            "properties": {
+                                "sec": { "type": "integer", "minimum": 0 },
+                                "nsec": { "type": "integer", "minimum": 0, "maximum": 999999999 }
+                            }
+                        },
+                        "parent_frame_id": { "type": "string" },
+                        "child_frame_id": { "type": "string" },
+                        "translation": vector(&["x", "y", "z"]),
+                        "rotation": vector(&["x", "y", "z", "w"])
+                    }
+                }
+            }
+        }
+    })
+}
+
+/// A `foxglove.FrameTransforms` message of `frames` at time `t`.
+pub fn frame_transforms_json(t: f64, frames: &[Frame]) -> String {
+    use std::fmt::Write;
+    let ns = (t.max(0.0) * 1e9).round() as u64;
+    let (sec, nsec) = (ns / 1_000_000_000, ns % 1_000_000_000);
+    let mut out = String::from("{\"transforms\":[");
+    for (k, f) in frames.iter().enumerate() {
+        if k > 0 {
+            out.push(',');
+        }
+        let [x, y, z] = f.translation;
+        let [qx, qy, qz, qw] = f.rotation;
+        let _ = write!(
+            out,
+            "{{\"timestamp\":{{\"sec\":{sec},\"nsec\":{nsec}}},\"parent_frame_id\":{:?},\"child_frame_id\":{:?},\"translation\":{{\"x\":{x:?},\"y\":{y:?},\"z\":{z:?}}},\"rotation\":{{\"x\":{qx:?},\"y\":{qy:?},\"z\":{qz:?},\"w\":{qw:?}}}}}",
+            f.parent, f.child
+        );
+    }
+    out.push_str("]}");
+    out
 }
 
 /// Both sinks see every tick.

@@ -223,6 +223,49 @@ impl McapLog {
         Ok(Channel(self.channels.len() - 1))
     }
 
+    /// Adds a topic of arbitrary JSON messages under the JSON Schema `schema` (e.g. one
+    /// of Foxglove's, `foxglove.FrameTransforms`).
+    pub fn json_channel(
+        &mut self,
+        topic: &str,
+        schema_name: &str,
+        schema: &serde_json::Value,
+    ) -> Result<Channel, LogError> {
+        let r = self
+            .writer()?
+            .add_schema(schema_name, "jsonschema", schema.to_string().as_bytes());
+        let schema_id = self.check(r)?;
+        let r = self
+            .writer()?
+            .add_channel(schema_id, topic, "json", &BTreeMap::new());
+        let id = self.check(r)?;
+        self.channels.push(ChannelInfo {
+            id,
+            topic: topic.to_string(),
+            fields: Vec::new(),
+            keys: Vec::new(),
+            sequence: 0,
+        });
+        Ok(Channel(self.channels.len() - 1))
+    }
+
+    /// Writes the JSON text `json` on a [`McapLog::json_channel`] at time `t` (s).
+    pub fn write_json(&mut self, channel: Channel, t: f64, json: &str) -> Result<(), LogError> {
+        let info = &mut self.channels[channel.0];
+        let log_time = (t.max(0.0) * 1e9).round() as u64;
+        let header = mcap::records::MessageHeader {
+            channel_id: info.id,
+            sequence: info.sequence,
+            log_time,
+            publish_time: log_time,
+        };
+        info.sequence = info.sequence.wrapping_add(1);
+        let r = self
+            .writer()?
+            .write_to_known_channel(&header, json.as_bytes());
+        self.check(r)
+    }
+
     /// Writes one message at simulated time `t` (s): `values` in the channel's field
     /// order. Non-finite values are written as JSON `null`.
     pub fn write(&mut self, channel: Channel, t: f64, values: &[f64]) -> Result<(), LogError> {
@@ -414,6 +457,11 @@ pub fn read_log(path: impl AsRef<Path>) -> Result<LogContents, LogError> {
         let k = topic.t.len();
         topic.t.push(message.log_time as f64 * 1e-9);
         for (name, v) in object {
+            // Numbers (and null for a value not available); nested messages such as
+            // the 3D frames are not columns.
+            if !(v.is_number() || v.is_null()) {
+                continue;
+            }
             let column = topic
                 .fields
                 .entry(name)

@@ -344,7 +344,8 @@ fn ctrl_c_ends_a_run_with_a_complete_indexed_log() {
         .expect("an indexed file");
     let stats = summary.stats.expect("statistics");
     let state = softctl_cli::log::read_topic(&log, "/king_louie/state").unwrap();
-    assert_eq!(stats.message_count, 5 * state.len() as u64);
+    // Five topics of numbers and the 3D frames, one message each per tick.
+    assert_eq!(stats.message_count, 6 * state.len() as u64);
     if code == 130 {
         assert!(state.len() < 30_000, "stopped early: {}", state.len());
     } else {

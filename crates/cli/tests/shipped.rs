@@ -333,3 +333,94 @@ theta_out = {:?}
     assert_eq!(second.theta, first.theta);
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// One transform of a `/tf` message: child frame, translation, rotation `[x, y, z, w]`.
+type Transform = (String, [f64; 3], [f64; 4]);
+
+/// The `/tf` messages of a log.
+fn frames_of(log: &std::path::Path) -> Vec<Vec<Transform>> {
+    let bytes = std::fs::read(log).unwrap();
+    let mut out = Vec::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        if m.channel.topic != "/tf" {
+            continue;
+        }
+        assert_eq!(
+            m.channel.schema.as_ref().unwrap().name,
+            "foxglove.FrameTransforms"
+        );
+        let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+        out.push(
+            v["transforms"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|f| {
+                    let n = |o: &serde_json::Value, k: &str| o[k].as_f64().unwrap();
+                    let (t, r) = (&f["translation"], &f["rotation"]);
+                    (
+                        f["child_frame_id"].as_str().unwrap().to_string(),
+                        [n(t, "x"), n(t, "y"), n(t, "z")],
+                        [n(r, "x"), n(r, "y"), n(r, "z"), n(r, "w")],
+                    )
+                })
+                .collect(),
+        );
+    }
+    out
+}
+
+#[test]
+fn the_3d_frames_are_the_plants_forward_kinematics() {
+    use nalgebra::{Quaternion, SVector, UnitQuaternion, Vector3};
+    let dir = std::env::temp_dir().join(format!("softctl-tf-{}", std::process::id()));
+    let options = RunOptions {
+        out_dir: Some(dir.clone()),
+        no_log: false,
+    };
+    // King Louie: every link's pose each tick equals the chain's forward kinematics.
+    let out = run(
+        &load("king_louie/steps_nominal_0lb.toml", &["duration_s=12.0"]),
+        &options,
+    )
+    .unwrap();
+    let frames = frames_of(out.log.as_ref().unwrap());
+    assert_eq!(frames.len(), out.memory.len());
+    let arm = softctl_plant::king_louie::KingLouie::default();
+    for k in [0, 555, 1199] {
+        let q = SVector::<f64, 4>::from_fn(|i, _| out.memory.row(STATE, k)[4 + i]);
+        let poses = arm.chain().poses(&q);
+        assert_eq!(frames[k].len(), 5);
+        for i in 0..4 {
+            let (child, t, r) = &frames[k][i];
+            assert_eq!(child, &format!("link{}", i + 1));
+            assert!((Vector3::from(*t) - poses.origin[i]).norm() < 1e-12);
+            let rq = UnitQuaternion::from_quaternion(Quaternion::new(r[3], r[0], r[1], r[2]));
+            assert!((rq.to_rotation_matrix().matrix() - poses.rotation[i]).norm() < 1e-9);
+        }
+    }
+    // The CARR: the footplate frame carries the moving points to the lengths the
+    // inverse kinematics gives (paper B Eq 1–4).
+    let out = run(
+        &load("carr/x_and_y_mpc_single.toml", &["duration_s=6.0"]),
+        &options,
+    )
+    .unwrap();
+    let frames = frames_of(out.log.as_ref().unwrap());
+    let g = softctl_plant::carr::CarrGeometry::default();
+    for k in [10, 77] {
+        let row = out.memory.row(STATE, k);
+        let (_, t, r) = &frames[k][0];
+        let rq = UnitQuaternion::from_quaternion(Quaternion::new(r[3], r[0], r[1], r[2]));
+        let lengths = g.lengths(&nalgebra::Vector2::new(row[0], row[1]));
+        for i in 0..4 {
+            let p = Vector3::from(*t) + rq * g.mp[i];
+            assert!(
+                ((g.ufp[i] - p).norm() - lengths[i]).abs() < 1e-12,
+                "muscle {i}"
+            );
+        }
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}

@@ -545,7 +545,19 @@ pub fn run(
         goal_frequency: reference.frequency[0].max(reference.frequency[1]),
         true_inertia: f64::NAN,
     };
-    let (memory, _) = sink_and_run(file, &inputs, &log, &mut |sink| {
+    let o_m = plant.params.geometry.o_m;
+    let frames: crate::engine::FrameFn = Box::new(move |state: &[f64]| {
+        // The footplate about its rotation centre O_m, R_y(θ_y) R_x(θ_x) (paper B Eq 1–4).
+        let r = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::y_axis(), state[1])
+            * nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::x_axis(), state[0]);
+        vec![crate::engine::Frame {
+            parent: "world",
+            child: "footplate",
+            translation: o_m.into(),
+            rotation: crate::engine::quaternion(r.matrix()),
+        }]
+    });
+    let (memory, _) = sink_and_run(file, &inputs, Some(frames), &log, &mut |sink| {
         let out = engine::run(
             &mut plant,
             x0,

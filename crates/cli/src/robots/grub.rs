@@ -513,7 +513,27 @@ pub fn run(
         },
         true_inertia,
     };
-    let (memory, _) = sink_and_run(file, &inputs, &log, &mut |sink| {
+    let tip = plant.params.tip_distance;
+    let frames: crate::engine::FrameFn = Box::new(move |state: &[f64]| {
+        // The link about the world's y axis, upright (+z) at q = 0; its tip at l.
+        let q = state[1];
+        let r = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::y_axis(), q);
+        vec![
+            crate::engine::Frame {
+                parent: "world",
+                child: "grub_link",
+                translation: [0.0; 3],
+                rotation: crate::engine::quaternion(r.matrix()),
+            },
+            crate::engine::Frame {
+                parent: "grub_link",
+                child: "grub_tip",
+                translation: [0.0, 0.0, tip],
+                rotation: [0.0, 0.0, 0.0, 1.0],
+            },
+        ]
+    });
+    let (memory, _) = sink_and_run(file, &inputs, Some(frames), &log, &mut |sink| {
         let out = match &mut stack {
             Stack::Pid(c) => engine::run(
                 &mut plant,

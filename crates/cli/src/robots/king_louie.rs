@@ -472,7 +472,30 @@ pub fn run(
         },
         true_inertia: f64::NAN,
     };
-    let (memory, _) = sink_and_run(file, &inputs, &log, &mut |sink| {
+    let arm = KingLouie::default();
+    let frames: crate::engine::FrameFn = Box::new(move |state: &[f64]| {
+        // Each link's pose in the world from the arm's forward kinematics, and the
+        // gripper (where a payload hangs) in link 4.
+        const LINK: [&str; JOINTS] = ["link1", "link2", "link3", "link4"];
+        let q = SVector::<f64, JOINTS>::from_fn(|i, _| state[JOINTS + i]);
+        let poses = arm.chain().poses(&q);
+        let mut frames: Vec<crate::engine::Frame> = (0..JOINTS)
+            .map(|i| crate::engine::Frame {
+                parent: "world",
+                child: LINK[i],
+                translation: poses.origin[i].into(),
+                rotation: crate::engine::quaternion(&poses.rotation[i]),
+            })
+            .collect();
+        frames.push(crate::engine::Frame {
+            parent: "link4",
+            child: "gripper",
+            translation: arm.params().end_effector.into(),
+            rotation: [0.0, 0.0, 0.0, 1.0],
+        });
+        frames
+    });
+    let (memory, _) = sink_and_run(file, &inputs, Some(frames), &log, &mut |sink| {
         let out = engine::run(
             &mut plant,
             x0,

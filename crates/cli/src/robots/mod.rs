@@ -177,6 +177,9 @@ fn log_path(file: &ScenarioFile, options: &RunOptions) -> Option<PathBuf> {
     })
 }
 
+/// The topic of a run's 3D frames (`foxglove.FrameTransforms`, every link each tick).
+pub const FRAMES_TOPIC: &str = "/tf";
+
 /// Name of the metadata record every softctl log carries.
 pub const METADATA: &str = "softctl";
 
@@ -209,6 +212,7 @@ fn run_metadata(
 fn sink_and_run(
     file: &ScenarioFile,
     inputs: &crate::metrics::MetricsInputs,
+    frames: Option<crate::engine::FrameFn>,
     log: &Option<PathBuf>,
     body: &mut dyn FnMut(&mut dyn crate::engine::Sink) -> Result<usize, LogError>,
 ) -> Result<(Memory, usize), RunError> {
@@ -222,6 +226,9 @@ fn sink_and_run(
                     "application/toml",
                     file.to_toml().into_bytes(),
                 );
+            if let Some(frames) = frames {
+                mcap = mcap.with_frames(FRAMES_TOPIC, frames);
+            }
             if file.scenario.robot == RobotKind::KingLouie {
                 let mut urdf = String::new();
                 if softctl_plant::king_louie::KingLouie::default()
