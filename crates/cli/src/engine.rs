@@ -119,6 +119,11 @@ pub trait Sink {
     fn write(&mut self, t: f64, rows: &[&[f64]]) -> Result<(), LogError>;
     /// Called once after the last tick.
     fn close(&mut self) -> Result<(), LogError>;
+
+    /// Told, after [`Sink::open`], how many ticks the run will write (to reserve room).
+    fn expect_ticks(&mut self, ticks: usize) {
+        let _ = ticks;
+    }
 }
 
 /// Every tick in memory, for metrics, Python and tests.
@@ -233,6 +238,13 @@ impl Sink for Memory {
 
     fn close(&mut self) -> Result<(), LogError> {
         Ok(())
+    }
+
+    fn expect_ticks(&mut self, ticks: usize) {
+        self.t.reserve(ticks);
+        for (d, topic) in self.data.iter_mut().zip(&self.topics) {
+            d.reserve(ticks * topic.fields.len());
+        }
     }
 }
 
@@ -371,7 +383,11 @@ pub struct Frame {
 
 /// The unit quaternion `[x, y, z, w]` of a rotation matrix.
 pub fn quaternion(r: &nalgebra::Matrix3<f64>) -> [f64; 4] {
-    let q = nalgebra::UnitQuaternion::from_matrix(r);
+    // Closed form (the matrices here are rotations to rounding); `from_matrix` would
+    // iterate to orthonormalise first.
+    let q = nalgebra::UnitQuaternion::from_rotation_matrix(
+        &nalgebra::Rotation3::from_matrix_unchecked(*r),
+    );
     [q.i, q.j, q.k, q.w]
 }
 
@@ -418,21 +434,42 @@ pub fn frame_transforms_schema() -> serde_json::Value {
 
 /// A `foxglove.FrameTransforms` message of `frames` at time `t`.
 pub fn frame_transforms_json(t: f64, frames: &[Frame]) -> String {
-    use std::fmt::Write;
     let ns = (t.max(0.0) * 1e9).round() as u64;
     let (sec, nsec) = (ns / 1_000_000_000, ns % 1_000_000_000);
-    let mut out = String::from("{\"transforms\":[");
+    let mut out = String::with_capacity(160 * frames.len() + 16);
+    out.push_str("{\"transforms\":[");
+    let num = |out: &mut String, key: &str, v: f64| {
+        out.push('"');
+        out.push_str(key);
+        out.push_str("\":");
+        if v.is_finite() {
+            out.push_str(zmij::Buffer::new().format_finite(v));
+        } else {
+            out.push_str("null");
+        }
+    };
     for (k, f) in frames.iter().enumerate() {
         if k > 0 {
             out.push(',');
         }
-        let [x, y, z] = f.translation;
-        let [qx, qy, qz, qw] = f.rotation;
-        let _ = write!(
-            out,
-            "{{\"timestamp\":{{\"sec\":{sec},\"nsec\":{nsec}}},\"parent_frame_id\":{:?},\"child_frame_id\":{:?},\"translation\":{{\"x\":{x:?},\"y\":{y:?},\"z\":{z:?}}},\"rotation\":{{\"x\":{qx:?},\"y\":{qy:?},\"z\":{qz:?},\"w\":{qw:?}}}}}",
+        out.push_str(&format!(
+            "{{\"timestamp\":{{\"sec\":{sec},\"nsec\":{nsec}}},\"parent_frame_id\":{:?},\"child_frame_id\":{:?},\"translation\":{{",
             f.parent, f.child
-        );
+        ));
+        for (i, key) in ["x", "y", "z"].iter().enumerate() {
+            if i > 0 {
+                out.push(',');
+            }
+            num(&mut out, key, f.translation[i]);
+        }
+        out.push_str("},\"rotation\":{");
+        for (i, key) in ["x", "y", "z", "w"].iter().enumerate() {
+            if i > 0 {
+                out.push(',');
+            }
+            num(&mut out, key, f.rotation[i]);
+        }
+        out.push_str("}}");
     }
     out.push_str("]}");
     out
@@ -453,6 +490,10 @@ impl Sink for Tee<'_> {
     fn close(&mut self) -> Result<(), LogError> {
         self.0.close()?;
         self.1.close()
+    }
+    fn expect_ticks(&mut self, ticks: usize) {
+        self.0.expect_ticks(ticks);
+        self.1.expect_ticks(ticks);
     }
 }
 
@@ -492,6 +533,7 @@ where
     C: Controller<NY, NU, NR>,
 {
     sink.open(topics)?;
+    sink.expect_ticks(timing.ticks);
     let mut state = vec![0.0; NX + 1];
     let mut status_row = vec![0.0; C::Status::FIELDS.len()];
     let mut x = x0;

@@ -269,7 +269,6 @@ impl McapLog {
     /// Writes one message at simulated time `t` (s): `values` in the channel's field
     /// order. Non-finite values are written as JSON `null`.
     pub fn write(&mut self, channel: Channel, t: f64, values: &[f64]) -> Result<(), LogError> {
-        use std::fmt::Write;
         let info = &mut self.channels[channel.0];
         if values.len() != info.fields.len() {
             return Err(LogError::FieldCount {
@@ -285,9 +284,9 @@ impl McapLog {
                 self.buffer.push(',');
             }
             self.buffer.push_str(key);
-            // Debug formatting of f64 is the shortest string that reads back exactly.
+            // The shortest string that reads back exactly.
             if v.is_finite() {
-                let _ = write!(self.buffer, "{v:?}");
+                self.buffer.push_str(zmij::Buffer::new().format_finite(*v));
             } else {
                 self.buffer.push_str("null");
             }

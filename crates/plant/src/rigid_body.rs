@@ -105,14 +105,24 @@ impl<const N: usize> SerialChain<N> {
         self.joints[i].rotation * axis_angle(&self.joints[i].axis, q)
     }
 
+    /// Every link's orientation relative to its parent at `q`.
+    fn local_rotations(&self, q: &SVector<f64, N>) -> [Matrix3<f64>; N] {
+        core::array::from_fn(|i| self.local_rotation(i, q[i]))
+    }
+
     /// Forward kinematics: the base-frame pose of every link.
     pub fn poses(&self, q: &SVector<f64, N>) -> ChainPoses<N> {
+        self.poses_with(&self.local_rotations(q))
+    }
+
+    /// [`Self::poses`] from the local rotations.
+    fn poses_with(&self, local: &[Matrix3<f64>; N]) -> ChainPoses<N> {
         let mut rotation = [Matrix3::identity(); N];
         let mut origin = [Vector3::zeros(); N];
         let (mut r, mut p) = (Matrix3::identity(), Vector3::zeros());
         for i in 0..N {
             p += r * self.joints[i].origin;
-            r *= self.local_rotation(i, q[i]);
+            r *= local[i];
             rotation[i] = r;
             origin[i] = p;
         }
@@ -173,6 +183,17 @@ impl<const N: usize> SerialChain<N> {
         qdd: &SVector<f64, N>,
         with_gravity: bool,
     ) -> SVector<f64, N> {
+        self.inverse_dynamics_with(&self.local_rotations(q), qd, qdd, with_gravity)
+    }
+
+    /// [`Self::inverse_dynamics`] from the local rotations at `q`.
+    fn inverse_dynamics_with(
+        &self,
+        local: &[Matrix3<f64>; N],
+        qd: &SVector<f64, N>,
+        qdd: &SVector<f64, N>,
+        with_gravity: bool,
+    ) -> SVector<f64, N> {
         // Forward pass, every quantity in its own link frame.
         let mut rot = [Matrix3::identity(); N]; // R_i: frame i in frame i−1
         let mut f = [Vector3::zeros(); N];
@@ -187,7 +208,7 @@ impl<const N: usize> SerialChain<N> {
         };
         for i in 0..N {
             let jf = &self.joints[i];
-            let r = self.local_rotation(i, q[i]);
+            let r = local[i];
             let rt = r.transpose();
             let z = jf.axis;
             // Origin acceleration of frame i (fixed offset on link i−1), then rotate.
@@ -235,7 +256,11 @@ impl<const N: usize> SerialChain<N> {
 
     /// Composite-rigid-body algorithm: the joint-space mass matrix `M(q)`.
     pub fn mass_matrix(&self, q: &SVector<f64, N>) -> SMatrix<f64, N, N> {
-        let poses = self.poses(q);
+        self.mass_matrix_with(&self.poses(q))
+    }
+
+    /// [`Self::mass_matrix`] from the poses at `q`.
+    fn mass_matrix_with(&self, poses: &ChainPoses<N>) -> SMatrix<f64, N, N> {
         // Composite body of links i..N in base coordinates: mass, first moment
         // (mass · centre of mass), and inertia about the base origin.
         let mut m = [0.0; N];
@@ -310,8 +335,10 @@ impl<const N: usize> SerialChain<N> {
         qd: &SVector<f64, N>,
         tau: &SVector<f64, N>,
     ) -> Option<SVector<f64, N>> {
-        let bias = self.inverse_dynamics(q, qd, &SVector::zeros(), true);
-        let chol = self.mass_matrix(q).cholesky()?;
+        // The joints' rotations once, shared by Newton–Euler and the mass matrix.
+        let local = self.local_rotations(q);
+        let bias = self.inverse_dynamics_with(&local, qd, &SVector::zeros(), true);
+        let chol = self.mass_matrix_with(&self.poses_with(&local)).cholesky()?;
         Some(chol.solve(&(tau - bias)))
     }
 }
