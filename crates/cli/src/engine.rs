@@ -263,6 +263,47 @@ pub struct McapSink {
     /// The robot's 3D frames from the state row, written each tick on `frames_topic`.
     frames: Option<(String, FrameFn)>,
     frames_channel: Option<Channel>,
+    /// `/events` (`foxglove.Log`): a message when the payload (the state row's last
+    /// value) changes.
+    events_channel: Option<Channel>,
+    last_payload: Option<f64>,
+}
+
+/// `foxglove.Log` in JSON Schema.
+pub fn log_schema() -> serde_json::Value {
+    serde_json::json!({
+        "title": "foxglove.Log",
+        "description": "A log message",
+        "type": "object",
+        "properties": {
+            "timestamp": {
+                "type": "object",
+                "properties": {
+                    "sec": { "type": "integer", "minimum": 0 },
+                    "nsec": { "type": "integer", "minimum": 0, "maximum": 999999999 }
+                }
+            },
+            "level": { "type": "integer", "description": "1 debug, 2 info, 3 warning, 4 error, 5 fatal" },
+            "message": { "type": "string" },
+            "name": { "type": "string" },
+            "file": { "type": "string" },
+            "line": { "type": "integer", "minimum": 0 }
+        }
+    })
+}
+
+/// A `foxglove.Log` message at time `t`.
+pub fn log_json(t: f64, level: u8, message: &str) -> String {
+    let ns = (t.max(0.0) * 1e9).round() as u64;
+    serde_json::json!({
+        "timestamp": { "sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000 },
+        "level": level,
+        "message": message,
+        "name": "softctl",
+        "file": "",
+        "line": 0
+    })
+    .to_string()
 }
 
 impl McapSink {
@@ -277,6 +318,8 @@ impl McapSink {
             attachments: Vec::new(),
             frames: None,
             frames_channel: None,
+            events_channel: None,
+            last_payload: None,
         }
     }
 
@@ -336,6 +379,8 @@ impl Sink for McapSink {
                 &frame_transforms_schema(),
             )?);
         }
+        self.events_channel = Some(log.json_channel("/events", "foxglove.Log", &log_schema())?);
+        self.last_payload = None;
         self.log = Some(log);
         Ok(())
     }
@@ -351,6 +396,20 @@ impl Sink for McapSink {
             (&self.frames, self.frames_channel, rows.first())
         {
             log.write_json(c, t, &frame_transforms_json(t, &frames(state)))?;
+        }
+        if let (Some(c), Some(payload)) = (
+            self.events_channel,
+            rows.get(STATE).and_then(|s| s.last()).copied(),
+        ) {
+            if self.last_payload.is_some_and(|p| p != payload) {
+                let text = if payload > 0.0 {
+                    format!("payload now {payload:.3} kg")
+                } else {
+                    "payload removed".to_string()
+                };
+                log.write_json(c, t, &log_json(t, 2, &text))?;
+            }
+            self.last_payload = Some(payload);
         }
         if t >= self.next_flush {
             log.flush()?;

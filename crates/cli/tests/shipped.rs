@@ -424,3 +424,34 @@ fn the_3d_frames_are_the_plants_forward_kinematics() {
     }
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn payload_events_are_logged_as_foxglove_log_messages() {
+    let dir = std::env::temp_dir().join(format!("softctl-events-{}", std::process::id()));
+    let out = run(
+        &load("grub/pick_place.toml", &["duration_s=45.0"]),
+        &RunOptions {
+            out_dir: Some(dir.clone()),
+            no_log: false,
+        },
+    )
+    .unwrap();
+    let bytes = std::fs::read(out.log.as_ref().unwrap()).unwrap();
+    let events: Vec<(f64, String)> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic == "/events")
+        .map(|m| {
+            assert_eq!(m.channel.schema.as_ref().unwrap().name, "foxglove.Log");
+            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+            (
+                m.log_time as f64 * 1e-9,
+                v["message"].as_str().unwrap().to_string(),
+            )
+        })
+        .collect();
+    assert_eq!(events.len(), 2, "{events:?}");
+    assert!((events[0].0 - 20.0).abs() < 1e-9 && events[0].1.contains("1.361 kg"));
+    assert!((events[1].0 - 40.0).abs() < 1e-9 && events[1].1 == "payload removed");
+    std::fs::remove_dir_all(dir).unwrap();
+}
