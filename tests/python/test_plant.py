@@ -211,7 +211,8 @@ def test_run_many_and_read_log_give_the_runs(tmp_path):
                                   alone.channels["/grub/state"]["q_rad"])
     assert runs[0].metrics != runs[1].metrics
     log = softctl.read_log(runs[0].log)
-    assert log.complete and log.messages == 6 * len(runs[0].t)  # five topics and /tf
+    # Five topics and /tf each tick, and the scene drawn once.
+    assert log.complete and log.messages == 6 * len(runs[0].t) + 1
     for topic, fields in runs[0].channels.items():
         for f, v in fields.items():
             np.testing.assert_array_equal(log.channels[topic][f], v)

@@ -267,6 +267,9 @@ pub struct McapSink {
     /// value) changes.
     events_channel: Option<Channel>,
     last_payload: Option<f64>,
+    /// The robot's drawing (`foxglove.SceneUpdate` on `/scene`).
+    scene: Option<crate::scene::SceneFn>,
+    scene_channel: Option<Channel>,
 }
 
 /// `foxglove.Log` in JSON Schema.
@@ -320,7 +323,15 @@ impl McapSink {
             frames_channel: None,
             events_channel: None,
             last_payload: None,
+            scene: None,
+            scene_channel: None,
         }
+    }
+
+    /// Draws the robot on `/scene` (`foxglove.SceneUpdate`) when `scene` says so.
+    pub fn with_scene(mut self, scene: crate::scene::SceneFn) -> Self {
+        self.scene = Some(scene);
+        self
     }
 
     /// Writes the robot's frames (`foxglove.FrameTransforms`) on `topic` each tick,
@@ -380,6 +391,13 @@ impl Sink for McapSink {
             )?);
         }
         self.events_channel = Some(log.json_channel("/events", "foxglove.Log", &log_schema())?);
+        if self.scene.is_some() {
+            self.scene_channel = Some(log.json_channel(
+                crate::scene::SCENE_TOPIC,
+                "foxglove.SceneUpdate",
+                &crate::scene::schema(),
+            )?);
+        }
         self.last_payload = None;
         self.log = Some(log);
         Ok(())
@@ -396,6 +414,13 @@ impl Sink for McapSink {
             (&self.frames, self.frames_channel, rows.first())
         {
             log.write_json(c, t, &frame_transforms_json(t, &frames(state)))?;
+        }
+        if let (Some(scene), Some(c), Some(state)) =
+            (self.scene.as_mut(), self.scene_channel, rows.first())
+        {
+            if let Some(json) = scene(t, state) {
+                log.write_json(c, t, &json)?;
+            }
         }
         if let (Some(c), Some(payload)) = (
             self.events_channel,

@@ -16,6 +16,7 @@ pub mod log;
 pub mod metrics;
 pub mod robots;
 pub mod scenario;
+pub mod scene;
 pub mod shipped;
 pub mod sweep;
 

@@ -344,11 +344,12 @@ fn ctrl_c_ends_a_run_with_a_complete_indexed_log() {
         .expect("an indexed file");
     let stats = summary.stats.expect("statistics");
     let state = softctl_cli::log::read_topic(&log, "/king_louie/state").unwrap();
-    // Five topics of numbers and the 3D frames, one message each per tick, and one
-    // `/events` message per payload change (the attach at 90 s, the removal at 210 s).
+    // Five topics of numbers and the 3D frames, one message each per tick; the scene
+    // at the start; one `/events` and one `/scene` message per payload change (the
+    // attach at 90 s, the removal at 210 s).
     let per_tick = 6 * state.len() as u64;
     assert!(
-        (per_tick..=per_tick + 2).contains(&stats.message_count),
+        (per_tick + 1..=per_tick + 5).contains(&stats.message_count),
         "{} messages for {} ticks",
         stats.message_count,
         state.len()

@@ -455,3 +455,54 @@ fn payload_events_are_logged_as_foxglove_log_messages() {
     assert!((events[1].0 - 40.0).abs() < 1e-9 && events[1].1 == "payload removed");
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn the_scene_draws_the_robot_once_and_the_payload_between_its_events() {
+    let dir = std::env::temp_dir().join(format!("softctl-scene-{}", std::process::id()));
+    let out = run(
+        &load("grub/pick_place.toml", &["duration_s=45.0"]),
+        &RunOptions {
+            out_dir: Some(dir.clone()),
+            no_log: false,
+        },
+    )
+    .unwrap();
+    let bytes = std::fs::read(out.log.as_ref().unwrap()).unwrap();
+    let scene: Vec<(f64, serde_json::Value)> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic == "/scene")
+        .map(|m| {
+            assert_eq!(
+                m.channel.schema.as_ref().unwrap().name,
+                "foxglove.SceneUpdate"
+            );
+            (
+                m.log_time as f64 * 1e-9,
+                serde_json::from_slice(&m.data).unwrap(),
+            )
+        })
+        .collect();
+    let ids = |v: &serde_json::Value, k: &str| -> Vec<String> {
+        v[k].as_array()
+            .unwrap()
+            .iter()
+            .map(|e| e["id"].as_str().unwrap().to_string())
+            .collect()
+    };
+    assert_eq!(scene.len(), 3, "{scene:?}");
+    // t = 0: the link, frame-locked to its /tf frame; no payload yet.
+    assert_eq!(
+        (scene[0].0, ids(&scene[0].1, "entities")),
+        (0.0, vec!["link".to_string()])
+    );
+    assert_eq!(scene[0].1["entities"][0]["frame_id"], "grub_link");
+    assert_eq!(scene[0].1["entities"][0]["frame_locked"], true);
+    // 20 s: 3 lb attached at the tip; 40 s: removed.
+    assert!((scene[1].0 - 20.0).abs() < 1e-9);
+    assert_eq!(ids(&scene[1].1, "entities"), ["payload"]);
+    assert_eq!(scene[1].1["entities"][0]["frame_id"], "grub_tip");
+    assert!((scene[2].0 - 40.0).abs() < 1e-9);
+    assert_eq!(ids(&scene[2].1, "deletions"), ["payload"]);
+    std::fs::remove_dir_all(dir).unwrap();
+}

@@ -557,7 +557,38 @@ pub fn run(
             rotation: crate::engine::quaternion(r.matrix()),
         }]
     });
-    let (memory, _) = sink_and_run(file, &inputs, Some(frames), &log, &mut |sink| {
+    let geometry = plant.params.geometry;
+    let mut first = true;
+    let scene: crate::scene::SceneFn = Box::new(move |t: f64, state: &[f64]| {
+        use crate::scene::{colors, cube, entity, line_list, pose, update, IDENTITY};
+        // The four muscles from their fixed points to the plate's moving ones, each tick.
+        let r = nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::y_axis(), state[1])
+            * nalgebra::Rotation3::from_axis_angle(&nalgebra::Vector3::x_axis(), state[0]);
+        let mut points = Vec::new();
+        for i in 0..MUSCLES {
+            points.push(geometry.ufp[i].into());
+            points.push((geometry.o_m + r * geometry.mp[i]).into());
+        }
+        let mut entities = vec![entity(
+            t,
+            "world",
+            "muscles",
+            serde_json::json!({ "lines": [line_list(&points, 0.02, colors::MUSCLE)] }),
+        )];
+        if first {
+            // The plate, 0.30 × 0.20 m (its assumed size), through its moving points.
+            let depth = geometry.mp[0][2];
+            entities.push(entity(
+                t,
+                "footplate",
+                "footplate",
+                serde_json::json!({ "cubes": [cube(pose([0.0, 0.0, depth], IDENTITY), [0.30, 0.20, 0.02], colors::PLATE)] }),
+            ));
+            first = false;
+        }
+        Some(update(t, entities, &[]))
+    });
+    let (memory, _) = sink_and_run(file, &inputs, Some((frames, scene)), &log, &mut |sink| {
         let out = engine::run(
             &mut plant,
             x0,

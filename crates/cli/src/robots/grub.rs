@@ -533,7 +533,13 @@ pub fn run(
             },
         ]
     });
-    let (memory, _) = sink_and_run(file, &inputs, Some(frames), &log, &mut |sink| {
+    use crate::scene::{colors, cylinder, pose, IDENTITY};
+    let link = serde_json::json!({ "cylinders": [cylinder(
+        pose([0.0, 0.0, tip / 2.0], IDENTITY), 0.08, tip, colors::LINK,
+    )] });
+    let scene =
+        crate::scene::with_payload(vec![("grub_link".into(), "link".into(), link)], "grub_tip");
+    let (memory, _) = sink_and_run(file, &inputs, Some((frames, scene)), &log, &mut |sink| {
         let out = match &mut stack {
             Stack::Pid(c) => engine::run(
                 &mut plant,

@@ -495,7 +495,23 @@ pub fn run(
         });
         frames
     });
-    let (memory, _) = sink_and_run(file, &inputs, Some(frames), &log, &mut |sink| {
+    use crate::scene::{colors, cylinder, pose, IDENTITY, Z_TO_X};
+    use softctl_plant::king_louie::LINK_LENGTHS;
+    // Link 1 a vertical cylinder, links 2–4 along their x axes (the inertias' shapes).
+    let mut bodies = vec![(
+        "link1".to_string(),
+        "link1".to_string(),
+        serde_json::json!({ "cylinders": [cylinder(pose([0.0, 0.0, 0.05], IDENTITY), 0.12, 0.10, colors::LINK)] }),
+    )];
+    for (k, (l, d)) in LINK_LENGTHS.iter().zip([0.12, 0.10, 0.08]).enumerate() {
+        bodies.push((
+            format!("link{}", k + 2),
+            format!("link{}", k + 2),
+            serde_json::json!({ "cylinders": [cylinder(pose([l / 2.0, 0.0, 0.0], Z_TO_X), d, *l, colors::LINK)] }),
+        ));
+    }
+    let scene = crate::scene::with_payload(bodies, "gripper");
+    let (memory, _) = sink_and_run(file, &inputs, Some((frames, scene)), &log, &mut |sink| {
         let out = engine::run(
             &mut plant,
             x0,

@@ -212,7 +212,7 @@ fn run_metadata(
 fn sink_and_run(
     file: &ScenarioFile,
     inputs: &crate::metrics::MetricsInputs,
-    frames: Option<crate::engine::FrameFn>,
+    frames: Option<(crate::engine::FrameFn, crate::scene::SceneFn)>,
     log: &Option<PathBuf>,
     body: &mut dyn FnMut(&mut dyn crate::engine::Sink) -> Result<usize, LogError>,
 ) -> Result<(Memory, usize), RunError> {
@@ -226,8 +226,8 @@ fn sink_and_run(
                     "application/toml",
                     file.to_toml().into_bytes(),
                 );
-            if let Some(frames) = frames {
-                mcap = mcap.with_frames(FRAMES_TOPIC, frames);
+            if let Some((frames, scene)) = frames {
+                mcap = mcap.with_frames(FRAMES_TOPIC, frames).with_scene(scene);
             }
             if file.scenario.robot == RobotKind::KingLouie {
                 let mut urdf = String::new();
