@@ -211,3 +211,114 @@ fn the_shipped_carr_mpc_and_ilc_stacks_never_allocate() {
     let (x, _) = drive(&carr, x0, &mut ilc, &reference, 0.05, 50);
     assert!(x.iter().all(|v| v.is_finite()));
 }
+
+/// Steps `controller` through a sensor fault: `fault(k, y)` corrupts tick k's
+/// measurement. Every input stays finite and inside `[lo, hi]`.
+fn through_fault<C, const NY: usize, const NU: usize, const NR: usize>(
+    controller: &mut C,
+    y0: SVector<f64, NY>,
+    reference: &dyn Reference<NR>,
+    dt: f64,
+    (lo, hi): (f64, f64),
+    fault: impl Fn(usize, &mut SVector<f64, NY>),
+) where
+    C: Controller<NY, NU, NR>,
+{
+    for k in 0..400 {
+        let mut y = y0;
+        fault(k, &mut y);
+        let (u, _) = controller.step(k as f64 * dt, &y, reference);
+        assert!(
+            u.iter().all(|v| v.is_finite() && *v >= lo && *v <= hi),
+            "tick {k}: {u:?}"
+        );
+    }
+}
+
+#[test]
+fn nan_bursts_and_a_stuck_sensor_never_reach_an_actuator() {
+    let p_max = 20.0 * softctl_plant::units::PA_PER_PSI;
+    let burst = |k: usize, y: &mut SVector<f64, 3>| {
+        if (100..150).contains(&k) {
+            y.fill(f64::NAN);
+        } else if (200..220).contains(&k) {
+            y[1] = f64::INFINITY;
+        }
+    };
+    // A stuck angle: the sensor repeats one value while the pressures move on.
+    let stuck = |k: usize, y: &mut SVector<f64, 3>| {
+        y[0] = if k > 50 { 0.2 } else { 0.01 * k as f64 };
+        y[1] += 1000.0 * (k as f64 * 0.1).sin();
+    };
+    let goals = Steps {
+        goals: &GRUB_GOALS,
+        hold: 5.0,
+    };
+    let y0 = SVector::<f64, 3>::new(0.0, BASE_PRESSURE, BASE_PRESSURE);
+    for mrac in [
+        None,
+        Some(OmegaPath::PredictionModel),
+        Some(OmegaPath::Input),
+    ] {
+        let settings = GrubMpcSettings {
+            mrac: mrac.map(|p| GrubMpcSettings::paper_mrac(0.05, p)),
+            ..GrubMpcSettings::default()
+        };
+        let mut stack = GrubMpcStack::new(&settings).unwrap();
+        through_fault(&mut stack, y0, &goals, 0.05, (0.0, p_max), burst);
+        let mut stack = GrubMpcStack::new(&settings).unwrap();
+        through_fault(&mut stack, y0, &goals, 0.05, (0.0, p_max), stuck);
+    }
+    // King Louie: the whole measurement NaN for a burst.
+    let arm = KingLouie::default();
+    let q0 = SVector::<f64, JOINTS>::zeros();
+    let u0 = holding_input(&arm, &q0);
+    let mut x0 = SVector::<f64, STATES>::zeros();
+    for i in 0..JOINTS {
+        x0[2 * JOINTS + i] = u0[i];
+        x0[3 * JOINTS + i] = u0[JOINTS + i];
+    }
+    let y0 = arm.measure(&x0);
+    let mut stack = CtMpcStack::new(
+        &CtMpcSettings {
+            mrac: Some(CtMpcSettings::paper_mrac(
+                0.01,
+                OmegaPath::PredictionModel,
+                false,
+            )),
+            ..CtMpcSettings::default()
+        },
+        &x0,
+        &u0,
+    )
+    .unwrap();
+    let goals = nalgebra::Vector3::new(0.3, -0.2, 0.1);
+    through_fault(&mut stack, y0, &goals, 0.01, (0.0, p_max), |k, y| {
+        if (100..180).contains(&k) {
+            y.fill(f64::NAN);
+        }
+    });
+    // The CARR: NaN encoder bursts under MPC.
+    let reference = Sine::new([0.2, 0.0], [0.05, 0.0]);
+    let model = PamLinear::from_array([100.0, 13.8, 235.3]);
+    let (carr, x0, mut mpc) = carr_stack(
+        MuscleControl::Mpc {
+            models: [model; MUSCLES],
+            q: 1.0,
+            r: 20.0,
+        },
+        None,
+    );
+    through_fault(
+        &mut mpc,
+        carr.measure(&x0),
+        &reference,
+        0.05,
+        (0.0, 10.0),
+        |k, y| {
+            if k % 37 < 5 {
+                y[k % 2] = f64::NAN;
+            }
+        },
+    );
+}

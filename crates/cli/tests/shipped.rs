@@ -506,3 +506,39 @@ fn the_scene_draws_the_robot_once_and_the_payload_between_its_events() {
     assert_eq!(ids(&scene[2].1, "deletions"), ["payload"]);
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn payload_events_at_the_first_and_the_last_tick_apply() {
+    // Attached at t = 0 (before the first measurement) and removed at the last tick.
+    let text = r#"
+robot = "grub"
+duration_s = 2.0
+[plant]
+payload_kg = 0.0
+[[events]]
+t_s = 0.0
+payload_lb = 3.0
+[[events]]
+t_s = 1.95
+payload_kg = 0.0
+[controller]
+kind = "mpc"
+[reference]
+kind = "steps"
+goals_deg = [0]
+hold_s = 2.0
+"#;
+    let out = run(
+        &ScenarioFile::parse(text, &[]).unwrap(),
+        &RunOptions {
+            out_dir: None,
+            no_log: true,
+        },
+    )
+    .unwrap();
+    let payload = out.memory.column(STATE, "payload_kg").unwrap();
+    assert_eq!(payload.len(), 40);
+    assert!((payload[0] - softctl_plant::grub::PAPER_PAYLOAD_KG).abs() < 1e-12);
+    assert!(payload[1..39].iter().all(|p| *p == payload[0]));
+    assert_eq!(payload[39], 0.0);
+}
