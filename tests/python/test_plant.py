@@ -244,3 +244,18 @@ duration_s = [4.0]
     # The same points run alone give the same numbers.
     alone = softctl.run("grub/default", log=False, overrides=["plant.payload_lb=2.0", "duration_s=4.0"])
     assert goal[1] == alone.metrics["goal_error_rad"]
+
+
+def test_every_error_is_a_softctl_error_of_the_builtin_kind():
+    assert issubclass(softctl.InputError, softctl.Error) and issubclass(softctl.InputError, ValueError)
+    assert issubclass(softctl.FileError, softctl.Error) and issubclass(softctl.FileError, OSError)
+    assert issubclass(softctl.ArgumentTypeError, TypeError)
+    with pytest.raises(softctl.InputError) as info:
+        softctl.run("grub/default", overrides=["plant.payload_kg=-1"], log=False)
+    assert "plant.payload" in str(info.value)
+    with pytest.raises(softctl.FileError):
+        softctl.read_log("/nonexistent/softctl.mcap")
+    with pytest.raises(softctl.ArgumentTypeError):
+        softctl.carr_lengths("abc")
+    with pytest.raises(softctl.Error):
+        softctl.Grub(payload_kg=-1.0)

@@ -6,13 +6,77 @@
 use nalgebra::{SMatrix, SVector};
 use numpy::ndarray::Array2;
 use numpy::{AllowTypeChange, IntoPyArray, PyArray1, PyArray2, PyArrayLike1, PyArrayLike2};
-use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use softctl_plant::carr::CarrGeometry;
 use softctl_plant::grub::{Grub as GrubModel, GrubParams};
 use softctl_plant::king_louie::KingLouie as KingLouieModel;
 use softctl_plant::units::rad_to_deg;
 use softctl_plant::{simulate_hold, ContinuousAffine, Plant};
+
+/// softctl's exceptions, one family: `Error`, with `InputError` (also a `ValueError`:
+/// a wrong argument or scenario, the message names it), `ArgumentTypeError` (also a
+/// `TypeError`) and `FileError` (also an `OSError`). Python classes with two bases,
+/// defined once per interpreter.
+static ERRORS: pyo3::sync::PyOnceLock<[Py<pyo3::types::PyType>; 4]> = pyo3::sync::PyOnceLock::new();
+
+const ERROR_CLASSES: &std::ffi::CStr = c"
+class Error(Exception):
+    '''Every error softctl raises.'''
+    __module__ = 'softctl'
+
+class InputError(Error, ValueError):
+    '''A wrong argument or scenario; the message names the argument or the key.'''
+    __module__ = 'softctl'
+
+class ArgumentTypeError(Error, TypeError):
+    '''An argument of the wrong kind (not numbers where numbers are needed).'''
+    __module__ = 'softctl'
+
+class FileError(Error, OSError):
+    '''A file that cannot be read or written.'''
+    __module__ = 'softctl'
+";
+
+fn errors(py: Python<'_>) -> PyResult<&[Py<pyo3::types::PyType>; 4]> {
+    ERRORS.get_or_try_init(py, || {
+        let globals = pyo3::types::PyDict::new(py);
+        py.run(ERROR_CLASSES, Some(&globals), None)?;
+        let get = |name: &str| -> PyResult<Py<pyo3::types::PyType>> {
+            let class = globals
+                .get_item(name)?
+                .ok_or_else(|| pyo3::exceptions::PyRuntimeError::new_err(name.to_string()))?;
+            Ok(class.cast_into::<pyo3::types::PyType>()?.unbind())
+        };
+        Ok([
+            get("Error")?,
+            get("InputError")?,
+            get("ArgumentTypeError")?,
+            get("FileError")?,
+        ])
+    })
+}
+
+fn family_err(k: usize, message: String) -> PyErr {
+    Python::attach(|py| match errors(py) {
+        Ok(e) => PyErr::from_type(e[k].bind(py).clone(), message),
+        Err(e) => e,
+    })
+}
+
+/// A `softctl.InputError` (a `ValueError`).
+fn input_err(message: impl Into<String>) -> PyErr {
+    family_err(1, message.into())
+}
+
+/// A `softctl.ArgumentTypeError` (a `TypeError`).
+fn type_err(message: impl Into<String>) -> PyErr {
+    family_err(2, message.into())
+}
+
+/// A `softctl.FileError` (an `OSError`).
+fn file_err(message: impl Into<String>) -> PyErr {
+    family_err(3, message.into())
+}
 
 /// Any Python object an argument arrives as; converted and checked by [`vector`] and
 /// [`matrix`] so that every error names the argument.
@@ -27,7 +91,7 @@ where
 {
     obj.extract::<T>().map_err(|e| {
         let e: PyErr = e.into();
-        PyTypeError::new_err(format!(
+        type_err(format!(
             "{name} must be an array of floats: {}",
             e.value(obj.py())
         ))
@@ -39,7 +103,7 @@ where
 fn check_ndim(name: &str, a: &Bound<'_, PyAny>, ndim: usize, expected: &str) -> PyResult<()> {
     if let Ok(shape) = a.getattr("shape").and_then(|s| s.extract::<Vec<usize>>()) {
         if shape.len() != ndim {
-            return Err(PyValueError::new_err(format!(
+            return Err(input_err(format!(
                 "{name} must have shape {expected}, got {shape:?}"
             )));
         }
@@ -52,7 +116,7 @@ fn check_ndim(name: &str, a: &Bound<'_, PyAny>, ndim: usize, expected: &str) -> 
 fn payload_arg(name: &str, v: f64) -> PyResult<f64> {
     let max = softctl_cli::robots::MAX_PAYLOAD_KG;
     if !(v.is_finite() && (0.0..=max).contains(&v)) {
-        return Err(PyValueError::new_err(format!(
+        return Err(input_err(format!(
             "{name} must be a mass in 0–{max} kg, got {v}"
         )));
     }
@@ -62,7 +126,7 @@ fn payload_arg(name: &str, v: f64) -> PyResult<f64> {
 /// A non-negative integer argument (a seed, a count) given as a Python int.
 fn count_arg(name: &str, v: i64, min: i64) -> PyResult<u64> {
     if v < min {
-        return Err(PyValueError::new_err(format!(
+        return Err(input_err(format!(
             "{name} must be an integer ≥ {min}, got {v}"
         )));
     }
@@ -75,15 +139,13 @@ fn vector<const N: usize>(name: &str, a: &Vec1<'_>) -> PyResult<SVector<f64, N>>
     let a: PyArrayLike1<'_, f64, AllowTypeChange> = float_array(name, a)?;
     let v = a.as_array();
     if v.len() != N {
-        return Err(PyValueError::new_err(format!(
+        return Err(input_err(format!(
             "{name} must have shape ({N},), got ({},)",
             v.len()
         )));
     }
     if v.iter().any(|x| !x.is_finite()) {
-        return Err(PyValueError::new_err(format!(
-            "{name} must be finite, got {v}"
-        )));
+        return Err(input_err(format!("{name} must be finite, got {v}")));
     }
     Ok(SVector::from_iterator(v.iter().copied()))
 }
@@ -97,13 +159,13 @@ fn matrix<const R: usize, const C: usize>(
     let a: PyArrayLike2<'_, f64, AllowTypeChange> = float_array(name, a)?;
     let m = a.as_array();
     if m.shape() != [R, C] {
-        return Err(PyValueError::new_err(format!(
+        return Err(input_err(format!(
             "{name} must have shape ({R}, {C}), got {:?}",
             m.shape()
         )));
     }
     if m.iter().any(|x| !x.is_finite()) {
-        return Err(PyValueError::new_err(format!("{name} must be finite")));
+        return Err(input_err(format!("{name} must be finite")));
     }
     Ok(SMatrix::from_fn(|i, j| m[[i, j]]))
 }
@@ -112,9 +174,7 @@ fn matrix<const R: usize, const C: usize>(
 fn scalar(name: &str, v: f64, positive: bool) -> PyResult<f64> {
     if !v.is_finite() || (positive && v <= 0.0) {
         let what = if positive { "finite and > 0" } else { "finite" };
-        return Err(PyValueError::new_err(format!(
-            "{name} must be {what}, got {v}"
-        )));
+        return Err(input_err(format!("{name} must be {what}, got {v}")));
     }
     Ok(v)
 }
@@ -208,7 +268,7 @@ impl Grub {
         let steps = count_arg("steps", steps, 1)? as usize;
         let h = duration / steps as f64;
         if h > GRUB_MAX_STEP {
-            return Err(PyValueError::new_err(format!(
+            return Err(input_err(format!(
                 "duration / steps = {h} s: RK4 on the Grub is stable and accurate for steps up to {GRUB_MAX_STEP} s; raise steps to at least {}",
                 (duration / GRUB_MAX_STEP).ceil()
             )));
@@ -216,7 +276,7 @@ impl Grub {
         let model = self.model;
         let x = py.detach(|| simulate_hold(&model, 0.0, &x0, &u, duration, steps));
         if !x.iter().all(|v| v.is_finite()) {
-            return Err(PyValueError::new_err(
+            return Err(input_err(
                 "x0, u: the state left the model's range (it is not finite)",
             ));
         }
@@ -310,7 +370,7 @@ impl KingLouie {
         let mut s = String::new();
         self.model
             .write_urdf(&mut s)
-            .map_err(|e| PyValueError::new_err(format!("URDF export failed: {e}")))?;
+            .map_err(|e| input_err(format!("URDF export failed: {e}")))?;
         Ok(s)
     }
 }
@@ -331,7 +391,7 @@ fn carr_angles<'py>(py: Python<'py>, lengths: Vec1<'py>) -> PyResult<Bound<'py, 
     let l = vector::<4>("lengths", &lengths)?;
     let t = CarrGeometry::default()
         .angles(&[l[0], l[1], l[2], l[3]])
-        .map_err(|e| PyValueError::new_err(format!("lengths: {e}")))?;
+        .map_err(|e| input_err(format!("lengths: {e}")))?;
     Ok(to_py1(py, &t))
 }
 
@@ -365,7 +425,7 @@ fn zoh<'py>(
                     .chain(z.d.iter())
                     .all(|v| v.is_finite());
             if !finite {
-                return Err(PyValueError::new_err(format!(
+                return Err(input_err(format!(
                     "dt: e^(A·dt) overflows for dt = {dt} (‖A‖·dt too large for doubles)"
                 )));
             }
@@ -380,7 +440,7 @@ fn zoh<'py>(
         (4, 2) => sized!(4, 2),
         (8, 4) => sized!(8, 4),
         (16, 8) => sized!(16, 8),
-        _ => Err(PyValueError::new_err(format!(
+        _ => Err(input_err(format!(
             "a, b: supported (states, inputs) are (1,1) (2,1) (2,2) (4,1) (4,2) (8,4) (16,8), got ({nx},{nu})"
         ))),
     }
@@ -407,8 +467,8 @@ fn channels_to_py<'py>(
 /// `ValueError`, a log that cannot be written an `OSError`.
 fn run_error(e: softctl_cli::RunError) -> PyErr {
     match e {
-        softctl_cli::RunError::Scenario(e) => PyValueError::new_err(e.to_string()),
-        other => pyo3::exceptions::PyOSError::new_err(other.to_string()),
+        softctl_cli::RunError::Scenario(e) => input_err(e.to_string()),
+        other => file_err(other.to_string()),
     }
 }
 
@@ -476,7 +536,7 @@ fn scenario_file(
         .iter()
         .map(|s| {
             s.parse()
-                .map_err(|e: String| PyValueError::new_err(format!("overrides: {e}")))
+                .map_err(|e: String| input_err(format!("overrides: {e}")))
         })
         .collect::<PyResult<_>>()?;
     let looks_like_toml = scenario.contains('\n') || scenario.contains('=');
@@ -485,7 +545,7 @@ fn scenario_file(
     } else {
         softctl_cli::ScenarioFile::load(scenario, &sets)
     }
-    .map_err(|e| PyValueError::new_err(e.to_string()))
+    .map_err(|e| input_err(e.to_string()))
 }
 
 /// Runs several scenarios in parallel in Rust (the GIL released), returning their
@@ -504,7 +564,7 @@ fn run_many_scenarios<'py>(
         .collect::<PyResult<_>>()?;
     let jobs = jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     if jobs == 0 {
-        return Err(PyValueError::new_err("jobs must be ≥ 1"));
+        return Err(input_err("jobs must be ≥ 1"));
     }
     let options = softctl_cli::RunOptions {
         no_log: !log,
@@ -576,7 +636,7 @@ impl Controller {
         reference: Option<Vec1<'py>>,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, Bound<'py, pyo3::types::PyDict>)> {
         if !t.is_finite() {
-            return Err(PyValueError::new_err("t must be finite"));
+            return Err(input_err("t must be finite"));
         }
         let y: Vec<f64> = float_array("y", &y)?;
         let r: Option<Vec<f64>> = match reference {
@@ -586,14 +646,14 @@ impl Controller {
         let mut c = self.lock()?;
         let (ny, nu, nr) = c.sizes();
         if y.len() != ny {
-            return Err(PyValueError::new_err(format!(
+            return Err(input_err(format!(
                 "y must have shape ({ny},), got ({},)",
                 y.len()
             )));
         }
         if let Some(r) = &r {
             if r.len() != nr || !r.iter().all(|v| v.is_finite()) {
-                return Err(PyValueError::new_err(format!(
+                return Err(input_err(format!(
                     "reference must have shape ({nr},) and be finite"
                 )));
             }
@@ -654,10 +714,8 @@ fn read_log_file<'py>(
     let contents = py
         .detach(|| softctl_cli::log::read_log(&path))
         .map_err(|e| match e {
-            softctl_cli::log::LogError::Io { .. } => {
-                pyo3::exceptions::PyOSError::new_err(e.to_string())
-            }
-            other => PyValueError::new_err(format!("path: {other}")),
+            softctl_cli::log::LogError::Io { .. } => file_err(e.to_string()),
+            other => input_err(format!("path: {other}")),
         })?;
     let d = pyo3::types::PyDict::new(py);
     let topics = pyo3::types::PyDict::new(py);
@@ -690,13 +748,13 @@ fn sweep_table(
     } else {
         Sweep::load(std::path::Path::new(sweep))
     }
-    .map_err(|e| PyValueError::new_err(format!("sweep: {e}")))?;
+    .map_err(|e| input_err(format!("sweep: {e}")))?;
     if jobs == Some(0) {
-        return Err(PyValueError::new_err("jobs must be ≥ 1"));
+        return Err(input_err("jobs must be ≥ 1"));
     }
     let table = py
         .detach(|| parsed.run(None, jobs))
-        .map_err(|e| PyValueError::new_err(format!("sweep: {e}")))?;
+        .map_err(|e| input_err(format!("sweep: {e}")))?;
     Ok((table.columns, table.rows))
 }
 
@@ -762,8 +820,8 @@ fn default_grub(
     let text = softctl_cli::shipped::find(softctl_cli::shipped::DEFAULT)
         .expect("the default scenario is shipped")
         .1;
-    let mut file = softctl_cli::ScenarioFile::parse(text, &[])
-        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let mut file =
+        softctl_cli::ScenarioFile::parse(text, &[]).map_err(|e| input_err(e.to_string()))?;
     file.scenario.seed = seed;
     file.scenario.log.path = mcap_path;
     Ok(file)
@@ -821,14 +879,14 @@ fn run_grub<'py>(
         "mrac-mpc" => ControllerKind::MracMpc,
         "mrac-input" => ControllerKind::MracInput,
         other => {
-            return Err(PyValueError::new_err(format!(
+            return Err(input_err(format!(
                 "controller must be one of \"pid\", \"mpc\", \"mrac-mpc\", \"mrac-input\", got {other:?}"
             )))
         }
     };
     let link = softctl_plant::grub::GrubParams::default().link_inertia;
     if !(model_inertia.is_finite() && model_inertia >= link) {
-        return Err(PyValueError::new_err(format!(
+        return Err(input_err(format!(
             "model_inertia: must be at least the bare link's {link:.4} kg·m², got {model_inertia}"
         )));
     }
@@ -872,5 +930,10 @@ fn _softctl(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sweep_table, m)?)?;
     m.add_class::<Controller>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    let [error, input, kind, file] = errors(m.py())?;
+    m.add("Error", error.bind(m.py()))?;
+    m.add("InputError", input.bind(m.py()))?;
+    m.add("ArgumentTypeError", kind.bind(m.py()))?;
+    m.add("FileError", file.bind(m.py()))?;
     Ok(())
 }

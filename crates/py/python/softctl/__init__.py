@@ -8,12 +8,16 @@ pascals, radians, metres, seconds.
 import numpy as np
 
 from softctl._softctl import (
+    ArgumentTypeError,
+    Controller,
+    Error,
+    FileError,
     Grub,
+    InputError,
     KingLouie,
     __version__,
     carr_angles,
     carr_lengths,
-    Controller,
     read_log_file,
     run_default,
     run_grub,
@@ -24,7 +28,6 @@ from softctl._softctl import (
     zoh,
 )
 from softctl._softctl import controller as _controller
-
 
 
 class Run:
@@ -52,7 +55,7 @@ def _toml_value(v):
         return "true" if v else "false"
     if isinstance(v, (int, float)):
         if v != v or v in (float("inf"), float("-inf")):
-            raise ValueError(f"scenario: {v} is not a TOML number")
+            raise InputError(f"scenario: {v} is not a TOML number")
         return repr(v)
     if isinstance(v, str):
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
@@ -60,12 +63,12 @@ def _toml_value(v):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     if isinstance(v, dict):
         return "{" + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + "}"
-    raise TypeError(f"scenario: cannot write {type(v).__name__} as TOML")
+    raise ArgumentTypeError(f"scenario: cannot write {type(v).__name__} as TOML")
 
 
 def _dict_to_toml(d):
     if not isinstance(d, dict):
-        raise TypeError("scenario must be a path, a TOML string or a dict")
+        raise ArgumentTypeError("scenario must be a path, a TOML string or a dict")
     return "\n".join(f"{k} = {_toml_value(v)}" for k, v in d.items()) + "\n"
 
 
@@ -78,7 +81,7 @@ def _scenario_text(scenario):
         return os.fspath(scenario)
     if isinstance(scenario, str):
         return scenario
-    raise TypeError("scenario must be a path, a TOML string or a dict")
+    raise ArgumentTypeError("scenario must be a path, a TOML string or a dict")
 
 
 def run_many(scenarios, log=True, jobs=None):
@@ -175,7 +178,11 @@ __all__ = [
     "__version__",
     "carr_angles",
     "carr_lengths",
+    "ArgumentTypeError",
     "Controller",
+    "Error",
+    "FileError",
+    "InputError",
     "Log",
     "Run",
     "controller",

@@ -69,3 +69,15 @@ class Controller:
     def step(self, t: float, y: ArrayLike, reference: Optional[ArrayLike] = None) -> Tuple[F64, Dict[str, float]]: ...
     def reset(self) -> None: ...
 def sweep_table(sweep: str, jobs: Optional[int] = None) -> Tuple[list[str], list[list[str]]]: ...
+
+class Error(Exception):
+    """Every error softctl raises."""
+
+class InputError(Error, ValueError):
+    """A wrong argument or scenario; the message names the argument or the key."""
+
+class ArgumentTypeError(Error, TypeError):
+    """An argument of the wrong kind."""
+
+class FileError(Error, OSError):
+    """A file that cannot be read or written."""
