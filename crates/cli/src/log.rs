@@ -389,6 +389,120 @@ pub struct LogContents {
     pub damage: Option<String>,
 }
 
+/// The records of `bytes` a reader of softctl's logs needs, copied, up to the first
+/// that is not well formed: the header, schemas, channels, messages, chunks and
+/// metadata of the data section, each checked against the MCAP layout (every length
+/// within its record, a chunk's decompressed size at most 1000 times its compressed
+/// records and under 4 GiB). The summary section is left out (the messages are all
+/// in the data section). A damaged log is read up to the damage: the mcap reader
+/// would otherwise trust a corrupted length and try to allocate it.
+fn sound_records(bytes: &[u8]) -> (Vec<u8>, Option<String>) {
+    let magic = mcap::MAGIC.len();
+    let mut out = mcap::MAGIC.to_vec();
+    if bytes.len() < magic {
+        return (out, None);
+    }
+    let u64_at = |b: &[u8], at: usize| -> Option<u64> {
+        b.get(at..at + 8)
+            .map(|s| u64::from_le_bytes(s.try_into().expect("eight bytes")))
+    };
+    let u32_at = |b: &[u8], at: usize| -> Option<usize> {
+        b.get(at..at + 4)
+            .map(|s| u32::from_le_bytes(s.try_into().expect("four bytes")) as usize)
+    };
+    // A u32-prefixed string or map at `at` within `body`: the offset after it.
+    let prefixed = |body: &[u8], at: usize| -> Option<usize> {
+        let n = u32_at(body, at)?;
+        (at + 4 + n <= body.len()).then_some(at + 4 + n)
+    };
+    let mut at = magic;
+    loop {
+        let rest = &bytes[at..];
+        if rest.is_empty() {
+            let why = format!("the log ends at byte {at} without its summary (cut short)");
+            return (out, Some(why));
+        }
+        let cut = || {
+            Some(format!(
+                "the log is cut short at byte {at}, inside a record"
+            ))
+        };
+        let (Some(&op), Some(len)) = (bytes.get(at), u64_at(bytes, at + 1)) else {
+            return (out, cut());
+        };
+        let body_at = at + 9;
+        if len > (bytes.len().saturating_sub(body_at)) as u64 {
+            return (out, cut());
+        }
+        let body = &bytes[body_at..body_at + len as usize];
+        let well_formed = match op {
+            // Header: profile, library.
+            0x01 => prefixed(body, 0).and_then(|k| prefixed(body, k)).is_some(),
+            // Schema: id u16, name, encoding, data.
+            0x03 => prefixed(body, 2)
+                .and_then(|k| prefixed(body, k))
+                .and_then(|k| prefixed(body, k))
+                .is_some(),
+            // Channel: id u16, schema id u16, topic, encoding, metadata map.
+            0x04 => prefixed(body, 4)
+                .and_then(|k| prefixed(body, k))
+                .and_then(|k| prefixed(body, k))
+                .is_some(),
+            // Message: channel u16, sequence u32, two times u64, data to the end.
+            0x05 => body.len() >= 22,
+            // Chunk: start, end, uncompressed size, crc, compression, records; its
+            // records decompressed and checked against the CRC before anything
+            // parses them.
+            0x06 => (|| {
+                let uncompressed = u64_at(body, 16)?;
+                let crc = u32_at(body, 24)? as u32;
+                let c_len = u32_at(body, 28)?;
+                let compression = body.get(32..32 + c_len)?;
+                let records = u64_at(body, 32 + c_len)?;
+                let records_ok = records <= (body.len().saturating_sub(40 + c_len)) as u64;
+                let size_ok = uncompressed <= (1u64 << 32)
+                    && uncompressed <= records.saturating_mul(1000).max(1 << 20);
+                if !(records_ok && size_ok) {
+                    return Some(false);
+                }
+                let data = &body[40 + c_len..40 + c_len + records as usize];
+                let plain = match compression {
+                    b"" => data.to_vec(),
+                    b"zstd" => zstd::bulk::decompress(data, uncompressed as usize).ok()?,
+                    _ => return Some(false),
+                };
+                Some(
+                    plain.len() as u64 == uncompressed
+                        && (crc == 0 || crc32fast::hash(&plain) == crc),
+                )
+            })()
+            .unwrap_or(false),
+            // Metadata: name, map.
+            0x0C => prefixed(body, 0).and_then(|k| prefixed(body, k)).is_some(),
+            // Data end: the summary follows; nothing after it is needed, but a file
+            // that does not end with the closing magic was cut short in it.
+            0x0F => {
+                let complete = bytes.len() >= 2 * magic && bytes.ends_with(mcap::MAGIC);
+                let why = (!complete)
+                    .then(|| "the log's summary is cut short (every message is there)".into());
+                return (out, why);
+            }
+            // Message indexes, attachments and the rest: not needed, skipped.
+            _ => true,
+        };
+        if !well_formed {
+            return (
+                out,
+                Some(format!("a damaged record (op {op:#04x}) at byte {at}")),
+            );
+        }
+        if matches!(op, 0x01 | 0x03 | 0x04 | 0x05 | 0x06 | 0x0C) {
+            out.extend_from_slice(&bytes[at..body_at + len as usize]);
+        }
+        at = body_at + len as usize;
+    }
+}
+
 /// The metadata records of the log at `path`, by name, read up to any damage.
 pub fn read_metadata(
     path: impl AsRef<Path>,
@@ -404,7 +518,12 @@ pub fn read_metadata(
             source: mcap::McapError::BadMagic,
         });
     }
-    let reader = mcap::read::LinearReader::new(&bytes).map_err(|source| LogError::Mcap {
+    let (sound, _) = sound_records(&bytes);
+    let reader = mcap::read::LinearReader::new_with_options(
+        &sound,
+        mcap::read::Options::IgnoreEndMagic.into(),
+    )
+    .map_err(|source| LogError::Mcap {
         path: path.to_path_buf(),
         source,
     })?;
@@ -430,11 +549,23 @@ pub fn read_log(path: impl AsRef<Path>) -> Result<LogContents, LogError> {
         path: path.to_path_buf(),
         source,
     })?;
-    let stream = mcap::MessageStream::new(&bytes).map_err(|source| LogError::Mcap {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let mut out = LogContents::default();
+    if !bytes.starts_with(mcap::MAGIC) {
+        return Err(LogError::Mcap {
+            path: path.to_path_buf(),
+            source: mcap::McapError::BadMagic,
+        });
+    }
+    let (sound, damage) = sound_records(&bytes);
+    let stream =
+        mcap::MessageStream::new_with_options(&sound, mcap::read::Options::IgnoreEndMagic.into())
+            .map_err(|source| LogError::Mcap {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    let mut out = LogContents {
+        damage,
+        ..LogContents::default()
+    };
     for message in stream {
         let message = match message {
             Ok(m) => m,
