@@ -314,8 +314,11 @@ fn real_main(command: Command) -> Result<(), Failure> {
                 start.elapsed().as_secs_f64(),
                 table_path.display()
             );
-            for r in table.rows.iter().filter(|r| r[status] != "ok") {
+            for r in table.rows.iter().filter(|r| r[status] != "ok").take(10) {
                 say!("  point {}: {}", r[0], r[status]);
+            }
+            if failed > 10 {
+                say!("  … and {} more (the table's status column)", failed - 10);
             }
             Ok(())
         }
