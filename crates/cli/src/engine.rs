@@ -297,9 +297,8 @@ pub fn log_schema() -> serde_json::Value {
 
 /// A `foxglove.Log` message at time `t`.
 pub fn log_json(t: f64, level: u8, message: &str) -> String {
-    let ns = (t.max(0.0) * 1e9).round() as u64;
     serde_json::json!({
-        "timestamp": { "sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000 },
+        "timestamp": crate::scene::time(t),
         "level": level,
         "message": message,
         "name": "softctl",
@@ -518,8 +517,7 @@ pub fn frame_transforms_schema() -> serde_json::Value {
 
 /// A `foxglove.FrameTransforms` message of `frames` at time `t`.
 pub fn frame_transforms_json(t: f64, frames: &[Frame]) -> String {
-    let ns = (t.max(0.0) * 1e9).round() as u64;
-    let (sec, nsec) = (ns / 1_000_000_000, ns % 1_000_000_000);
+    let stamp = crate::scene::time(t);
     let mut out = String::with_capacity(160 * frames.len() + 16);
     out.push_str("{\"transforms\":[");
     let num = |out: &mut String, key: &str, v: f64| {
@@ -537,7 +535,7 @@ pub fn frame_transforms_json(t: f64, frames: &[Frame]) -> String {
             out.push(',');
         }
         out.push_str(&format!(
-            "{{\"timestamp\":{{\"sec\":{sec},\"nsec\":{nsec}}},\"parent_frame_id\":{:?},\"child_frame_id\":{:?},\"translation\":{{",
+            "{{\"timestamp\":{stamp},\"parent_frame_id\":{:?},\"child_frame_id\":{:?},\"translation\":{{",
             f.parent, f.child
         ));
         for (i, key) in ["x", "y", "z"].iter().enumerate() {

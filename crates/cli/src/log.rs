@@ -51,6 +51,11 @@ pub enum LogError {
     },
 }
 
+/// A log time: simulated seconds as nanoseconds (negative times as 0).
+pub fn log_time_ns(t: f64) -> u64 {
+    (t.max(0.0) * 1e9).round() as u64
+}
+
 /// An error with its causes: `I/O error from writing: No space left on device`.
 fn chain(e: &dyn std::error::Error) -> String {
     let mut out = e.to_string();
@@ -202,25 +207,8 @@ impl McapLog {
             "type": "object",
             "properties": properties,
         });
-        let r = self
-            .writer()?
-            .add_schema(schema_name, "jsonschema", schema.to_string().as_bytes());
-        let schema_id = self.check(r)?;
-        let r = self
-            .writer()?
-            .add_channel(schema_id, topic, "json", &BTreeMap::new());
-        let id = self.check(r)?;
-        self.channels.push(ChannelInfo {
-            id,
-            topic: topic.to_string(),
-            fields: fields.iter().map(|(n, _)| (*n).to_string()).collect(),
-            keys: fields
-                .iter()
-                .map(|(n, _)| format!("{}:", serde_json::Value::from(*n)))
-                .collect(),
-            sequence: 0,
-        });
-        Ok(Channel(self.channels.len() - 1))
+        let names = fields.iter().map(|(n, _)| (*n).to_string()).collect();
+        self.add_channel(topic, schema_name, &schema, names)
     }
 
     /// Adds a topic of arbitrary JSON messages under the JSON Schema `schema` (e.g. one
@@ -231,6 +219,18 @@ impl McapLog {
         schema_name: &str,
         schema: &serde_json::Value,
     ) -> Result<Channel, LogError> {
+        self.add_channel(topic, schema_name, schema, Vec::new())
+    }
+
+    /// Registers `schema` and a JSON channel on `topic` whose messages hold `fields`
+    /// (empty for free-form JSON).
+    fn add_channel(
+        &mut self,
+        topic: &str,
+        schema_name: &str,
+        schema: &serde_json::Value,
+        fields: Vec<String>,
+    ) -> Result<Channel, LogError> {
         let r = self
             .writer()?
             .add_schema(schema_name, "jsonschema", schema.to_string().as_bytes());
@@ -239,20 +239,24 @@ impl McapLog {
             .writer()?
             .add_channel(schema_id, topic, "json", &BTreeMap::new());
         let id = self.check(r)?;
+        let keys = fields
+            .iter()
+            .map(|n| format!("{}:", serde_json::Value::from(n.as_str())))
+            .collect();
         self.channels.push(ChannelInfo {
             id,
             topic: topic.to_string(),
-            fields: Vec::new(),
-            keys: Vec::new(),
+            fields,
+            keys,
             sequence: 0,
         });
         Ok(Channel(self.channels.len() - 1))
     }
 
-    /// Writes the JSON text `json` on a [`McapLog::json_channel`] at time `t` (s).
-    pub fn write_json(&mut self, channel: Channel, t: f64, json: &str) -> Result<(), LogError> {
+    /// Writes `data` on `channel` at simulated time `t` (s).
+    fn write_message(&mut self, channel: Channel, t: f64, data: &[u8]) -> Result<(), LogError> {
         let info = &mut self.channels[channel.0];
-        let log_time = (t.max(0.0) * 1e9).round() as u64;
+        let log_time = log_time_ns(t);
         let header = mcap::records::MessageHeader {
             channel_id: info.id,
             sequence: info.sequence,
@@ -260,10 +264,13 @@ impl McapLog {
             publish_time: log_time,
         };
         info.sequence = info.sequence.wrapping_add(1);
-        let r = self
-            .writer()?
-            .write_to_known_channel(&header, json.as_bytes());
+        let r = self.writer()?.write_to_known_channel(&header, data);
         self.check(r)
+    }
+
+    /// Writes the JSON text `json` on a [`McapLog::json_channel`] at time `t` (s).
+    pub fn write_json(&mut self, channel: Channel, t: f64, json: &str) -> Result<(), LogError> {
+        self.write_message(channel, t, json.as_bytes())
     }
 
     /// Writes one message at simulated time `t` (s): `values` in the channel's field
@@ -292,20 +299,10 @@ impl McapLog {
             }
         }
         self.buffer.push('}');
-        let log_time = (t.max(0.0) * 1e9).round() as u64;
-        let header = mcap::records::MessageHeader {
-            channel_id: info.id,
-            sequence: info.sequence,
-            log_time,
-            publish_time: log_time,
-        };
-        info.sequence = info.sequence.wrapping_add(1);
         let buffer = std::mem::take(&mut self.buffer);
-        let r = self
-            .writer()?
-            .write_to_known_channel(&header, buffer.as_bytes());
+        let r = self.write_message(channel, t, buffer.as_bytes());
         self.buffer = buffer;
-        self.check(r)
+        r
     }
 
     /// Writes a metadata record `name` with `entries` (written where it is called:

@@ -12,8 +12,10 @@ pub const SCENE_TOPIC: &str = "/scene";
 /// when something changed, else `None`.
 pub type SceneFn = Box<dyn FnMut(f64, &[f64]) -> Option<String> + Send>;
 
-fn time(t: f64) -> Value {
-    let ns = (t.max(0.0) * 1e9).round() as u64;
+/// A Foxglove time stamp `{sec, nsec}` of simulated time `t`, the log time of its
+/// message.
+pub fn time(t: f64) -> Value {
+    let ns = crate::log::log_time_ns(t);
     json!({ "sec": ns / 1_000_000_000, "nsec": ns % 1_000_000_000 })
 }
 

@@ -13,14 +13,14 @@
 //! `/grub/input`, `/grub/controller` ([`GrubStatus`]'s fields).
 
 use super::{
-    duration, events, finite, gain_matrix, joint_waveform, log_path, non_negative, payload,
-    positive, rates, sink_and_run, theta0, theta_rows, unused, write_theta, Check, RunError,
-    RunOptions, RunOutput, Waveform,
+    duration, events, finite, gain_matrix, joint_waveform, log_path, non_negative, omega_path,
+    payload, positive, pressure_weights, rates, sink_and_run, theta0, theta_rows, unused,
+    write_theta, Check, PressureWeights, RunError, RunOptions, RunOutput, Waveform,
 };
 use crate::engine::{self, Event, Timing, Topic};
 use crate::scenario::{ControllerKind, FieldError, ScenarioFile};
 use nalgebra::{Vector3, Vector4};
-use softctl_adapt::mrac::{MracSettings, OmegaPath};
+use softctl_adapt::mrac::MracSettings;
 use softctl_adapt::pid::IsaGains;
 use softctl_adapt::regressor::GRUB_PARAMS;
 use softctl_adapt::stacks::grub::{
@@ -179,7 +179,6 @@ fn velocity_tau(file: &ScenarioFile, default: f64) -> Check<f64> {
 
 fn mpc_settings(
     file: &ScenarioFile,
-    kind: ControllerKind,
     dt: f64,
     truth: &Grub,
     depth: usize,
@@ -193,7 +192,6 @@ fn mpc_settings(
         velocity_tau: velocity_tau(file, GrubMpcSettings::default().velocity_tau).map_err(loc)?,
         ..GrubMpcSettings::default()
     };
-    let psi2 = PA_PER_PSI * PA_PER_PSI;
     if let Some(m) = &c.mpc {
         (|| -> Check<()> {
             if let Some(n) = m.horizon {
@@ -224,24 +222,15 @@ fn mpc_settings(
                 "by the Grub (use r_per_psi2)",
             )?;
             unused(m.split.is_some(), "controller.mpc.split", "by the Grub")?;
-            if let Some(q) = m.q {
-                s.q = non_negative("controller.mpc.q", q)?;
-            }
-            if let Some(r) = m.r_per_psi2 {
-                s.r = non_negative("controller.mpc.r_per_psi2", r)? / psi2;
-            }
-            if let Some(r) = m.r_delta_per_psi2 {
-                s.r_delta = non_negative("controller.mpc.r_delta_per_psi2", r)? / psi2;
-            }
-            if s.r + s.r_delta <= 0.0 {
-                return Err(FieldError::new(
-                    "controller.mpc.r_per_psi2",
-                    "r_per_psi2 or r_delta_per_psi2 must be > 0",
-                ));
-            }
-            if let Some(d) = m.du_max_psi {
-                s.du_max = positive("controller.mpc.du_max_psi", d)? * PA_PER_PSI;
-            }
+            pressure_weights(
+                m,
+                PressureWeights {
+                    q: &mut s.q,
+                    r: &mut s.r,
+                    r_delta: &mut s.r_delta,
+                    du_max: &mut s.du_max,
+                },
+            )?;
             if let Some(v) = m.soft_linear {
                 s.soft_linear = non_negative("controller.mpc.soft_linear", v)?;
             }
@@ -252,27 +241,13 @@ fn mpc_settings(
         })()
         .map_err(loc)?;
     }
-    let path = match kind {
-        ControllerKind::MracMpc => Some(OmegaPath::PredictionModel),
-        ControllerKind::MracInput => Some(OmegaPath::Input),
-        _ => None,
-    };
-    match (path, &c.mrac) {
-        (None, Some(_)) => {
-            return Err(loc(FieldError::new(
-                "controller.mrac",
-                "not used by nominal MPC (kind = \"mrac-mpc\" or \"mrac-input\")",
-            )))
+    if let Some(path) = omega_path(file).map_err(loc)? {
+        let mut mrac = GrubMpcSettings::paper_mrac(dt, path);
+        if let Some(m) = &c.mrac {
+            mrac_keys(&mut mrac, m).map_err(loc)?;
         }
-        (Some(path), m) => {
-            let mut mrac = GrubMpcSettings::paper_mrac(dt, path);
-            if let Some(m) = m {
-                mrac_keys(&mut mrac, m).map_err(loc)?;
-            }
-            s.mrac = Some(mrac);
-            s.theta0 = theta0::<GRUB_PARAMS, 1>(file, depth)?;
-        }
-        (None, None) => {}
+        s.mrac = Some(mrac);
+        s.theta0 = theta0::<GRUB_PARAMS, 1>(file, depth)?;
     }
     Ok(s)
 }
@@ -380,8 +355,7 @@ pub fn prepare(file: &ScenarioFile, depth: usize) -> Result<Prepared, RunError> 
         ControllerKind::Mpc | ControllerKind::MracMpc | ControllerKind::MracInput => {
             unused(c.pid.is_some(), "controller.pid", "by MPC").map_err(loc)?;
             Stack::Mpc(Box::new(
-                GrubMpcStack::new(&mpc_settings(file, c.kind, dt, &plant, depth)?)
-                    .map_err(stack_error)?,
+                GrubMpcStack::new(&mpc_settings(file, dt, &plant, depth)?).map_err(stack_error)?,
             ))
         }
         other => {

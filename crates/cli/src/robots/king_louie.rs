@@ -75,14 +75,13 @@
 
 use super::grub::mrac_keys;
 use super::{
-    duration, events, joint_waveform, log_path, non_negative, payload, positive, rates,
-    sink_and_run, theta0, theta_rows, unused, write_theta, Check, RunError, RunOptions, RunOutput,
-    Waveform,
+    duration, events, joint_waveform, log_path, non_negative, omega_path, payload,
+    pressure_weights, rates, sink_and_run, theta0, theta_rows, unused, write_theta, Check,
+    PressureWeights, RunError, RunOptions, RunOutput, Waveform,
 };
 use crate::engine::{self, Event, Timing, Topic};
 use crate::scenario::{ControllerKind, FieldError, ReferenceKind, ScenarioFile, Split};
 use nalgebra::SVector;
-use softctl_adapt::mrac::OmegaPath;
 use softctl_adapt::regressor::{KING_LOUIE_LINKS, KING_LOUIE_PARAMS};
 use softctl_adapt::stacks::king_louie::{
     holding_input, CtMpcSettings, CtMpcStack, KingLouieStatus, RegressorForm, CONTROL_HORIZON,
@@ -175,7 +174,6 @@ fn settings(
         },
         ..CtMpcSettings::default()
     };
-    let psi2 = PA_PER_PSI * PA_PER_PSI;
     (|| -> Check<()> {
         if let Some(m) = &c.mpc {
             if let Some(n) = m.horizon {
@@ -212,27 +210,18 @@ fn settings(
                 "controller.mpc.soft_quadratic",
                 "by King Louie (no joint-limit rows)",
             )?;
-            if let Some(q) = m.q {
-                s.weights.q = non_negative("controller.mpc.q", q)?;
-            }
             if let Some(q) = m.q_terminal {
                 s.weights.q_terminal = non_negative("controller.mpc.q_terminal", q)?;
             }
-            if let Some(r) = m.r_per_psi2 {
-                s.weights.r = non_negative("controller.mpc.r_per_psi2", r)? / psi2;
-            }
-            if let Some(r) = m.r_delta_per_psi2 {
-                s.weights.r_delta = non_negative("controller.mpc.r_delta_per_psi2", r)? / psi2;
-            }
-            if s.weights.r + s.weights.r_delta <= 0.0 {
-                return Err(FieldError::new(
-                    "controller.mpc.r_per_psi2",
-                    "r_per_psi2 or r_delta_per_psi2 must be > 0",
-                ));
-            }
-            if let Some(d) = m.du_max_psi {
-                s.du_max = positive("controller.mpc.du_max_psi", d)? * PA_PER_PSI;
-            }
+            pressure_weights(
+                m,
+                PressureWeights {
+                    q: &mut s.weights.q,
+                    r: &mut s.weights.r,
+                    r_delta: &mut s.weights.r_delta,
+                    du_max: &mut s.du_max,
+                },
+            )?;
             if let Some(split) = m.split {
                 s.split = match split {
                     Split::Blocks => CouplingSplit::Blocks,
@@ -258,34 +247,20 @@ fn settings(
         Ok(())
     })()
     .map_err(loc)?;
-    let path = match kind {
-        ControllerKind::MracMpc => Some(OmegaPath::PredictionModel),
-        ControllerKind::MracInput => Some(OmegaPath::Input),
-        _ => None,
-    };
-    match (path, &c.mrac) {
-        (None, Some(_)) => {
-            return Err(loc(FieldError::new(
-                "controller.mrac",
-                "not used without MRAC (kind = \"mrac-mpc\" or \"mrac-input\")",
-            )))
-        }
-        (Some(path), m) => {
-            let sine = file.scenario.reference.kind == ReferenceKind::Sine;
-            let mut mrac = CtMpcSettings::paper_mrac(dt, path, sine);
-            if let Some(m) = m {
-                mrac_keys(&mut mrac, m).map_err(loc)?;
-                if let Some(r) = m.regressor {
-                    s.regressor = match r {
-                        crate::scenario::RegressorChoice::Paper => RegressorForm::Paper,
-                        crate::scenario::RegressorChoice::Split => RegressorForm::Split,
-                    };
-                }
+    if let Some(path) = omega_path(file).map_err(loc)? {
+        let sine = file.scenario.reference.kind == ReferenceKind::Sine;
+        let mut mrac = CtMpcSettings::paper_mrac(dt, path, sine);
+        if let Some(m) = &c.mrac {
+            mrac_keys(&mut mrac, m).map_err(loc)?;
+            if let Some(r) = m.regressor {
+                s.regressor = match r {
+                    crate::scenario::RegressorChoice::Paper => RegressorForm::Paper,
+                    crate::scenario::RegressorChoice::Split => RegressorForm::Split,
+                };
             }
-            s.mrac = Some(mrac);
-            s.theta0 = theta0::<KING_LOUIE_PARAMS, KING_LOUIE_LINKS>(file, depth)?;
         }
-        (None, None) => {}
+        s.mrac = Some(mrac);
+        s.theta0 = theta0::<KING_LOUIE_PARAMS, KING_LOUIE_LINKS>(file, depth)?;
     }
     Ok(s)
 }

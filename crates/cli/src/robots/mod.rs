@@ -548,6 +548,58 @@ fn write_theta<const J: usize, const L: usize>(
     Ok(())
 }
 
+/// The pressure-loop MPC keys the Grub and King Louie share, applied to their weights
+/// (`q` per rad², `r`, `r_delta` per Pa², `du_max` Pa per tick).
+struct PressureWeights<'a> {
+    q: &'a mut f64,
+    r: &'a mut f64,
+    r_delta: &'a mut f64,
+    du_max: &'a mut f64,
+}
+
+fn pressure_weights(m: &crate::scenario::MpcSection, w: PressureWeights<'_>) -> Check<()> {
+    use softctl_plant::units::PA_PER_PSI;
+    let psi2 = PA_PER_PSI * PA_PER_PSI;
+    if let Some(q) = m.q {
+        *w.q = non_negative("controller.mpc.q", q)?;
+    }
+    if let Some(r) = m.r_per_psi2 {
+        *w.r = non_negative("controller.mpc.r_per_psi2", r)? / psi2;
+    }
+    if let Some(r) = m.r_delta_per_psi2 {
+        *w.r_delta = non_negative("controller.mpc.r_delta_per_psi2", r)? / psi2;
+    }
+    if *w.r + *w.r_delta <= 0.0 {
+        return Err(FieldError::new(
+            "controller.mpc.r_per_psi2",
+            "r_per_psi2 or r_delta_per_psi2 must be > 0",
+        ));
+    }
+    if let Some(d) = m.du_max_psi {
+        *w.du_max = positive("controller.mpc.du_max_psi", d)? * PA_PER_PSI;
+    }
+    Ok(())
+}
+
+/// Where an MRAC controller kind applies Ω (`None`: the kind has no MRAC, and a
+/// `[controller.mrac]` table is an error).
+fn omega_path(file: &ScenarioFile) -> Check<Option<softctl_adapt::mrac::OmegaPath>> {
+    use crate::scenario::ControllerKind;
+    use softctl_adapt::mrac::OmegaPath;
+    let path = match file.scenario.controller.kind {
+        ControllerKind::MracMpc => Some(OmegaPath::PredictionModel),
+        ControllerKind::MracInput => Some(OmegaPath::Input),
+        _ => None,
+    };
+    if path.is_none() && file.scenario.controller.mrac.is_some() {
+        return Err(FieldError::new(
+            "controller.mrac",
+            "not used without MRAC (kind = \"mrac-mpc\" or \"mrac-input\")",
+        ));
+    }
+    Ok(path)
+}
+
 /// Rejects a key of the scenario that this robot or controller does not use.
 fn unused(present: bool, key: &str, why: &str) -> Check<()> {
     if present {
