@@ -1,7 +1,7 @@
 # softctl — the two commands of the README.
 #   make run    the main job: a closed-loop run on the built-in default scenario
 #   make test   every test: fmt, clippy, Rust tests, the no_std build, the Python wheel
-.PHONY: run test rust-tests lint nostd python-tests bench
+.PHONY: run test rust-tests lint nostd python-tests bench firmware firmware-tools
 
 EMBEDDED_TARGET ?= thumbv7em-none-eabihf
 NOSTD_CRATES := -p softctl-plant -p softctl-mpc -p softctl-adapt
@@ -10,12 +10,13 @@ VENV ?= .venv
 run:
 	cargo run --release
 
-test: lint rust-tests nostd python-tests
+test: lint firmware-tools rust-tests nostd python-tests
 
 lint:
 	cargo fmt --all --check
 	cargo clippy --workspace --all-targets --all-features -- -D warnings
 	RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --all-features
+	cargo fmt --manifest-path tests/firmware/Cargo.toml --all --check
 
 rust-tests:
 	cargo test --workspace --all-features
@@ -28,11 +29,34 @@ nostd:
 	    || rustup target add $(EMBEDDED_TARGET); then \
 	  echo "no_std check: building for $(EMBEDDED_TARGET)"; \
 	  cargo build $(NOSTD_CRATES) --no-default-features --target $(EMBEDDED_TARGET); \
+	  CARGO_TARGET_DIR=target/firmware/lint cargo clippy --manifest-path tests/firmware/Cargo.toml \
+	    --release -- -D warnings; \
 	else \
 	  echo "no_std check: target $(EMBEDDED_TARGET) cannot be installed here;"; \
 	  echo "              building for the host with --no-default-features instead"; \
 	  cargo build $(NOSTD_CRATES) --no-default-features; \
 	fi
+
+# The firmware test (tests/tests/firmware.rs, part of rust-tests) needs QEMU's Arm
+# system emulator (a Debian package) and the Cortex-M target. Install what is missing;
+# where that cannot be done, say so: the test then skips with the same message.
+firmware-tools:
+	@if ! command -v qemu-system-arm >/dev/null 2>&1; then \
+	  echo "firmware: installing qemu-system-arm"; \
+	  export DEBIAN_FRONTEND=noninteractive; \
+	  apt-get install -y -q --no-install-recommends qemu-system-arm >/dev/null 2>&1 \
+	    || { apt-get update -q >/dev/null 2>&1 \
+	         && apt-get install -y -q --no-install-recommends qemu-system-arm >/dev/null 2>&1; } \
+	    || echo "firmware: qemu-system-arm cannot be installed here; the firmware test will skip"; \
+	fi
+	@rustup target list --installed 2>/dev/null | grep -qx '$(EMBEDDED_TARGET)' \
+	  || rustup target add $(EMBEDDED_TARGET) \
+	  || echo "firmware: target $(EMBEDDED_TARGET) cannot be installed; the firmware test will skip"
+
+# The shipped controllers on a Cortex-M7 and a Cortex-M4F under QEMU: checks them
+# against the host and prints the README's "On a microcontroller" table.
+firmware: firmware-tools
+	cargo test -p softctl-tests --test firmware -- --nocapture
 
 # Builds the softctl wheel into a local virtual environment and runs pytest.
 python-tests:
