@@ -84,6 +84,26 @@ enum Command {
         #[arg(long)]
         jobs: Option<usize>,
     },
+    /// Reproduces the papers: runs every experiment of the parts named (default all:
+    /// table1, fig3, table2, pickplace, identify, table4) in parallel, prints each
+    /// simulated table beside the paper's values and the findings, and writes
+    /// `DIR/report.md`, `DIR/report.json` and every run's log.
+    Reproduce {
+        /// Parts: table1, fig3, table2, pickplace, identify, table4 or all.
+        parts: Vec<String>,
+        /// Folder of the report and the logs (default `runs/reproduce`).
+        #[arg(short = 'o', long = "out-dir")]
+        out_dir: Option<PathBuf>,
+        /// Print the report as JSON instead of markdown.
+        #[arg(long)]
+        json: bool,
+        /// Write no logs (the report is still written).
+        #[arg(long)]
+        no_log: bool,
+        /// Parallel runs (default: the number of cores).
+        #[arg(long)]
+        jobs: Option<usize>,
+    },
     /// Lists the shipped scenarios, one line each.
     Scenarios,
     /// Prints the King Louie arm as URDF (for Foxglove, RViz and other tools).
@@ -280,6 +300,62 @@ fn real_main(command: Command) -> Result<(), Failure> {
                 }
                 None => Ok(()),
             }
+        }
+        Command::Reproduce {
+            parts,
+            out_dir,
+            json,
+            no_log,
+            jobs,
+        } => {
+            let mut chosen = Vec::new();
+            for p in if parts.is_empty() {
+                vec!["all".to_string()]
+            } else {
+                parts
+            } {
+                chosen.extend(softctl_cli::reproduce::Part::parse(&p).map_err(|e| Failure(2, e))?);
+            }
+            let dir = out_dir.unwrap_or_else(|| PathBuf::from("runs/reproduce"));
+            let report_path = dir.join("report.md");
+            prepare_log(&report_path)?;
+            let jobs =
+                jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+            let start = Instant::now();
+            let progress = |done: usize, total: usize| {
+                if std::io::stderr().is_terminal() {
+                    eprint!("\rreproduce: {done}/{total} runs");
+                }
+            };
+            let r = softctl_cli::reproduce::reproduce(
+                &chosen,
+                (!no_log).then_some(dir.as_path()),
+                jobs,
+                &progress,
+            )?;
+            if std::io::stderr().is_terminal() {
+                eprintln!();
+            }
+            let markdown = softctl_cli::reproduce::markdown(&r);
+            let json_text = softctl_cli::reproduce::json(&r).to_string();
+            let write = |path: &std::path::Path, text: &str| {
+                std::fs::write(path, text)
+                    .map_err(|e| Failure(1, format!("{}: {e}", path.display())))
+            };
+            write(&report_path, &markdown)?;
+            write(&dir.join("report.json"), &json_text)?;
+            if json {
+                say!("{json_text}");
+            } else {
+                say!("{markdown}");
+                say!(
+                    "{} runs in {:.1} s; report: {}",
+                    r.runs,
+                    start.elapsed().as_secs_f64(),
+                    report_path.display()
+                );
+            }
+            Ok(())
         }
         Command::Sweep {
             file,

@@ -464,3 +464,48 @@ fn review_recomputes_the_runs_metrics_from_their_logs() {
     assert!(err.contains("MCAP"), "{err}");
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn reproduce_sets_each_run_beside_the_paper_and_writes_its_report() {
+    let dir = scratch("reproduce");
+    let d = dir.display().to_string();
+    let (code, out, err) = softctl(&["reproduce", "table1", "-o", &d, "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let r: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    let rows = &r["sections"][0]["rows"];
+    // Table I as transcribed, and the simulated values are those of `softctl run`.
+    assert_eq!(rows[0]["paper"], serde_json::json!([17.22, 2.94, 6.29]));
+    assert_eq!(rows[1]["paper"], serde_json::json!([15.90, 2.10, 5.97]));
+    let (code, run, err) = softctl(&["run", "grub/table1_mrac_mpc", "--no-log", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let run: serde_json::Value = serde_json::from_str(run.trim()).unwrap();
+    let rms_deg = run["metrics"]["rms_error_rad"]
+        .as_f64()
+        .unwrap()
+        .to_degrees();
+    let ours = rows[1]["ours"][0].as_f64().unwrap();
+    assert!((ours - rms_deg).abs() < 1e-9, "{ours} vs {rms_deg}");
+    // The finding is stated with its numbers; the report and both logs are written.
+    let c2 = &r["findings"][0];
+    assert_eq!(c2["id"], "C2");
+    assert!(c2["detail"]
+        .as_str()
+        .unwrap()
+        .contains(&format!("{ours:.2}°")));
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(
+        report.contains("[17.22]") && report.contains("**C2 — "),
+        "{report}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    assert_eq!(json, r);
+    for log in ["grub_table1_nominal.mcap", "grub_table1_mrac_mpc.mcap"] {
+        assert!(dir.join(log).is_file(), "{log}");
+    }
+    // A part that does not exist is a usage error.
+    let (code, _, err) = softctl(&["reproduce", "table9", "-o", &d]);
+    assert_eq!(code, 2);
+    assert!(err.contains("`table9` is not a part"), "{err}");
+    std::fs::remove_dir_all(dir).unwrap();
+}
