@@ -14,6 +14,7 @@ pub mod engine;
 pub mod identification;
 pub mod log;
 pub mod metrics;
+pub mod plot;
 pub mod reproduce;
 pub mod robots;
 pub mod scenario;

@@ -343,6 +343,11 @@ fn real_main(command: Command) -> Result<(), Failure> {
                     .map_err(|e| Failure(1, format!("{}: {e}", path.display())))
             };
             write(&report_path, &markdown)?;
+            for (name, figure) in &r.figures {
+                let path = dir.join(name);
+                std::fs::write(&path, figure.png())
+                    .map_err(|e| Failure(1, format!("{}: {e}", path.display())))?;
+            }
             write(&dir.join("report.json"), &json_text)?;
             if json {
                 say!("{json_text}");

@@ -13,6 +13,7 @@
 //! `softctl run NAME` gives the same figures. Findings C1–C7 each state the paper's
 //! claim, what the simulation shows, with numbers, and whether it reproduces.
 
+use crate::plot::{Figure, Panel, Series};
 use crate::robots::{run_many, RunError, RunOptions, RunOutput};
 use crate::scenario::{Override, ScenarioFile};
 use softctl_adapt::identify::{identify_dual, identify_single, synthetic, IdentifySettings};
@@ -214,6 +215,8 @@ pub struct Reproduction {
     pub runs: usize,
     /// The logs written.
     pub logs: Vec<PathBuf>,
+    /// Plots of the runs: file name (`paper_a.png`, `paper_b.png`) and figure.
+    pub figures: Vec<(String, Figure)>,
 }
 
 fn grub_columns() -> Vec<Column> {
@@ -673,11 +676,13 @@ pub fn reproduce(
         }
     }
     findings.sort_by_key(|f| f.id);
+    let figures = figures(&parts, &runs);
     Ok(Reproduction {
         sections,
         findings,
         runs: total + extra_runs,
         logs,
+        figures,
     })
 }
 
@@ -1204,6 +1209,182 @@ fn parallel_map<T: Sync, R: Send + Default + Clone>(
     out.into_inner().unwrap_or_default()
 }
 
+/// `(t, field · scale)` of a run's topic, every `every`-th tick.
+fn trace(out: &RunOutput, topic: usize, field: &str, scale: f64) -> Vec<(f64, f64)> {
+    let values = out.memory.column(topic, field).unwrap_or_default();
+    let every = (out.memory.len() / 1500).max(1);
+    out.memory
+        .t()
+        .iter()
+        .zip(values)
+        .step_by(every)
+        .map(|(t, v)| (*t, v * scale))
+        .collect()
+}
+
+/// One panel: the reference of the first run, then each run's measured value.
+fn panel(
+    title: &str,
+    y_label: &str,
+    runs: &BTreeMap<Job, RunOutput>,
+    lines: &[(&str, &str)],
+    reference: (usize, &str),
+    value: (usize, &str),
+    scale: f64,
+) -> Panel {
+    let mut series = Vec::new();
+    if let Some(first) = lines.first().and_then(|(s, _)| runs.get(&Job::shipped(s))) {
+        series.push(Series::new(
+            "goal",
+            0,
+            trace(first, reference.0, reference.1, scale),
+        ));
+    }
+    for (i, (scenario, label)) in lines.iter().enumerate() {
+        if let Some(out) = runs.get(&Job::shipped(scenario)) {
+            series.push(Series::new(
+                label,
+                i + 1,
+                trace(out, value.0, value.1, scale),
+            ));
+        }
+    }
+    Panel {
+        title: title.into(),
+        x_label: "t (s)".into(),
+        y_label: y_label.into(),
+        series,
+    }
+}
+
+/// One panel of tracking errors `reference − measured` of each run.
+fn error_panel(
+    title: &str,
+    y_label: &str,
+    runs: &BTreeMap<Job, RunOutput>,
+    lines: &[(&str, &str)],
+    reference: (usize, &str),
+    value: (usize, &str),
+) -> Panel {
+    let series = lines
+        .iter()
+        .enumerate()
+        .filter_map(|(i, (scenario, label))| {
+            let out = runs.get(&Job::shipped(scenario))?;
+            let r = trace(out, reference.0, reference.1, 1.0);
+            let y = trace(out, value.0, value.1, 1.0);
+            let e = r.iter().zip(&y).map(|(a, b)| (a.0, a.1 - b.1)).collect();
+            Some(Series::new(label, i + 1, e))
+        })
+        .collect();
+    Panel {
+        title: title.into(),
+        x_label: "t (s)".into(),
+        y_label: y_label.into(),
+        series,
+    }
+}
+
+/// Paper A's figure (Table I and Table II with 3 lb) and paper B's (Table 4's X axis and
+/// Rapid X), for the parts that ran.
+fn figures(parts: &[Part], runs: &BTreeMap<Job, RunOutput>) -> Vec<(String, Figure)> {
+    use crate::engine::{MEASUREMENT, REFERENCE, STATE};
+    let mut out = Vec::new();
+    let mut a = Vec::new();
+    if parts.contains(&Part::Table1) {
+        a.push(panel(
+            "Table I: the Grub with 3 lb",
+            "q (deg)",
+            runs,
+            &[
+                ("grub/table1_nominal", "nominal MPC"),
+                ("grub/table1_mrac_mpc", "MRAC/MPC"),
+            ],
+            (REFERENCE, "q_goal_rad"),
+            (STATE, "q_rad"),
+            DEG,
+        ));
+    }
+    if parts.contains(&Part::Table2) {
+        for link in 2..=4 {
+            a.push(panel(
+                &format!("Table II: King Louie link {link}, 3 lb unknown"),
+                &format!("q{link} (deg)"),
+                runs,
+                &[
+                    ("king_louie/steps_paper_nominal_3lb", "nominal (Eq 6)"),
+                    ("king_louie/steps_mrac_mpc_3lb", "MRAC/MPC"),
+                    ("king_louie/steps_nominal_3lb", "offset-free (not paper's)"),
+                ],
+                (REFERENCE, &format!("q_goal{link}_rad")),
+                (STATE, &format!("q{link}_rad")),
+                DEG,
+            ));
+        }
+    }
+    if !a.is_empty() {
+        out.push((
+            "paper_a.png".to_string(),
+            Figure {
+                title: "Paper A in simulation: goal and joint angle".into(),
+                columns: 2,
+                panels: a,
+            },
+        ));
+    }
+    if parts.contains(&Part::Table4) {
+        let lines = |e: &str| -> Vec<(String, &'static str)> {
+            [
+                ("pid", "PID retuned"),
+                ("ilc_retuned", "ILC retuned"),
+                ("mpc_single", "MPC single"),
+                ("mpc_dual", "MPC dual"),
+            ]
+            .iter()
+            .map(|(s, l)| (format!("carr/{e}_{s}"), *l))
+            .collect()
+        };
+        let mut b = Vec::new();
+        let x_axis = lines("x_axis");
+        let refs: Vec<(&str, &str)> = x_axis.iter().map(|(s, n)| (s.as_str(), *n)).collect();
+        b.push(panel(
+            "Table 4, X axis: theta_x",
+            "theta_x (rad)",
+            runs,
+            &refs[2..3],
+            (REFERENCE, "theta_x_rad"),
+            (MEASUREMENT, "theta_x_rad"),
+            1.0,
+        ));
+        for (e, title, axis) in [
+            ("x_axis", "Table 4, X axis: theta_x error", "x"),
+            ("rapid_x", "Table 4, Rapid X axis: theta_x error", "x"),
+            ("rapid_x", "Table 4, Rapid X axis: theta_y error", "y"),
+        ] {
+            let l = lines(e);
+            let refs: Vec<(&str, &str)> = l.iter().map(|(s, n)| (s.as_str(), *n)).collect();
+            let field = format!("theta_{axis}_rad");
+            b.push(error_panel(
+                title,
+                &format!("setpoint - theta_{axis} (rad)"),
+                runs,
+                &refs,
+                (REFERENCE, &field),
+                (MEASUREMENT, &field),
+            ));
+        }
+        out.push((
+            "paper_b.png".to_string(),
+            Figure {
+                title: "Paper B in simulation: footplate angle and tracking error".into(),
+                columns: 2,
+                panels: b,
+            },
+        ));
+    }
+    out
+}
+
 fn cell(v: f64, digits: usize) -> String {
     if v.is_nan() {
         "—".into()
@@ -1253,6 +1434,9 @@ pub fn markdown(r: &Reproduction) -> String {
             );
         }
         s.push('\n');
+    }
+    for (name, figure) in &r.figures {
+        let _ = writeln!(s, "![{}]({name})\n", figure.title);
     }
     let _ = writeln!(
         s,
@@ -1362,6 +1546,7 @@ mod tests {
             findings: vec![],
             runs: 1,
             logs: vec![],
+            figures: vec![],
         };
         let md = markdown(&r);
         assert!(md.contains("| row (osc) | 1.23 [2.00] | — |"), "{md}");

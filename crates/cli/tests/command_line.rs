@@ -503,6 +503,10 @@ fn reproduce_sets_each_run_beside_the_paper_and_writes_its_report() {
     for log in ["grub_table1_nominal.mcap", "grub_table1_mrac_mpc.mcap"] {
         assert!(dir.join(log).is_file(), "{log}");
     }
+    // Table I's plot, linked from the report.
+    let png = std::fs::read(dir.join("paper_a.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    assert!(report.contains("](paper_a.png)"), "{report}");
     // A part that does not exist is a usage error.
     let (code, _, err) = softctl(&["reproduce", "table9", "-o", &d]);
     assert_eq!(code, 2);
