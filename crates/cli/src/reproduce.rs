@@ -1067,9 +1067,10 @@ fn identification(runs: &BTreeMap<Job, RunOutput>, jobs: usize) -> (Vec<Section>
         rows,
         notes: vec![format!(
             "The single model's static gain is {gain_err:+.0} % and its natural frequency \
-             {wn_err:+.0} % off Table 2's: the truth plant's unpublished parameters (stiffness, \
-             damping, inertia, regulator lag) are assumptions, not calibrated to the hardware, \
-             so Table 2 does not describe it."
+             {wn_err:+.0} % off Table 2's. The truth plant's linkage stiffness (unpublished) \
+             is calibrated for the gain; the natural frequency cannot be: the 0.05 Hz \
+             excitation fixes the gain and the phase at one frequency, two numbers for \
+             three parameters, and P₁ runs to its search bound."
         )],
     };
     // C5: noise-free Eq 8 data from Table 2's models.

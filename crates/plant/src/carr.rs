@@ -266,7 +266,14 @@ pub struct CarrParams {
     /// Depth of the footplate's centre of mass below O_m, m (assumed h = 0.12 m,
     /// the moving attachment points' depth).
     pub com_depth: f64,
-    /// Linkage stiffness, N·m/rad (assumed 5 N·m/rad: the bar linkage's bushings).
+    /// Linkage stiffness, N·m/rad: the restoring stiffness of the linkage, its bushings
+    /// and the muscles' sleeves about the neutral pose. Calibrated (assumed value, fitted
+    /// to paper B): 250 N·m/rad makes paper B's identification pipeline (its excitation,
+    /// its swarm) find a single-model static gain `P₃/P₁` of 0.86 scaled units per volt,
+    /// Table 2's being 0.81 (+6 %); with 5 N·m/rad it found 2.35 and the muscles swept
+    /// most of their range. Table 2's natural frequency (0.74 rad/s) is not reached by any
+    /// value: the 0.05 Hz excitation fixes the gain and the phase at one frequency, and
+    /// the fit's `P₁` runs to its search bound on this plant.
     pub linkage_stiffness: f64,
     /// Viscous damping (linkage and muscle sleeves), N·m·s/rad (assumed 1.0).
     pub damping: f64,
@@ -296,7 +303,7 @@ impl Default for CarrParams {
             inertia: Vector2::new(j, j),
             mass: m,
             com_depth: h,
-            linkage_stiffness: 5.0,
+            linkage_stiffness: 250.0,
             damping: 1.0,
             friction: 0.3,
             friction_velocity: 0.01,

@@ -25,20 +25,18 @@
 //! with margin for the unmodelled lag).
 //!
 //! # What the simulated plant shows (honest differences from the hardware)
-//! - The simulated muscles are far more sensitive than the hardware's: ±0.35 V moves
-//!   the plate ±0.2 rad, so the paper's ±2 V excitation swings the scaled lengths over
-//!   2.2–10.5 (signal RMS 3.5), where the plant is strongly nonlinear. Eq 8 fits that
-//!   with RMSE ≈ 1.16 (33 % of the signal) and a static gain `P₃/P₁ ≈ 2.35` per V,
-//!   with `P₁` on the box's 100 s⁻² bound. Table 2's hardware values (gain 0.81 per V,
-//!   `ω_n` 0.74 rad/s) do not describe this plant; upper and lower fits agree because
-//!   the simulated CARR is symmetric, unlike the hardware.
+//! - The truth plant's linkage stiffness is calibrated so that paper B's pipeline finds
+//!   Table 2's single-model static gain: `P₃/P₁ ≈ 0.86` per V against 0.81, fit RMSE
+//!   0.14 (11 % of the signal, RMS 1.23). `P₁` stays on the box's 100 s⁻² bound: the
+//!   0.05 Hz excitation fixes the gain and the phase at one frequency, so Table 2's
+//!   `ω_n` (0.74 rad/s) cannot be recovered; upper and lower fits agree because the
+//!   simulated CARR is symmetric, unlike the hardware.
 //! - With the identified model and the disturbance estimate both MPCs track to a few
 //!   mrad and beat the retuned PID on every moving axis; PID with the paper's gains
-//!   read in seconds (T_i = 9 ms < the 50 ms sample) winds up and holds the valves at
-//!   10 V (the plate at 2.0 rad, outside the workspace: the plant has no end stops), and
-//!   ILC with `p = 20` diverges to bang-bang (`p·g ≈ 50`); with `p = 0.5 P₁/P₃` it
-//!   learns, except on the slow axis of the rapid experiments, whose setpoint flips
-//!   sign from one (fast-axis) iteration to the next.
+//!   read in seconds (T_i = 9 ms < the 50 ms sample) limit-cycles, and ILC with
+//!   `p = 20` diverges (`p·g ≈ 17`); with `p = 0.5 P₁/P₃` it learns, except on the slow
+//!   axis of the rapid experiments, whose setpoint flips sign from one (fast-axis)
+//!   iteration to the next.
 //!
 //! Topics: `/carr/state` (`theta_x_rad`, `theta_y_rad`, `omega_x_rad_s`,
 //! `omega_y_rad_s`, `p1_pa` … `p4_pa`, `payload_kg` = 0), `/carr/measurement`,
