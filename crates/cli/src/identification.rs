@@ -6,7 +6,10 @@
 //! equilibrium. The four muscles' scaled lengths are computed as the hardware computes
 //! them: encoder angles (with noise) → inverse kinematics (Eq 1–4) → [`LengthScale`].
 //! They are recorded at [`IdentificationSetup::dt`] and Eq 8 is fitted with
-//! `identify_single` (one model for four) and `identify_dual` (upper and lower pairs).
+//! `identify_single` (one model for four) and `identify_dual` (upper and lower pairs),
+//! by the swarm [`SwarmBudget`] names: by default constriction coefficients at
+//! 50 × 300 (a labelled departure: paper B's `W = 0.9`, `C₁ = C₂ = 2` at 50 × 20 do
+//! not converge even on noise-free Eq 8 data; they stay selectable as `Paper`).
 //!
 //! Eq 8 (`ẍ + P₁x + P₂ẋ = P₃U`) has no offset: its equilibrium for `U = 5 V` is
 //! `5 P₃/P₁`, whereas the real muscle's scaled length at 5 V is whatever the mechanism
@@ -91,14 +94,20 @@ impl CarrModels {
     }
 }
 
-/// The swarm's budget.
+/// The swarm: its coefficients and budget.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SwarmBudget {
-    /// Paper B: 50 particles × 20 iterations.
+    /// Paper B's swarm: `W = 0.9`, `C₁ = C₂ = 2`, 50 particles × 20 iterations. It
+    /// does not converge, even on noise-free Eq 8 data (`softctl reproduce identify`).
     Paper,
-    /// 100 particles × 200 iterations (assumed: twenty times the paper's evaluations,
-    /// enough for the swarm's best to stop moving on this data).
+    /// Paper B's coefficients with 100 particles × 200 iterations (twenty times the
+    /// paper's evaluations).
     Large,
+    /// The controllers' default, a departure from paper B: Clerc–Kennedy constriction
+    /// coefficients (`W = 0.7298`, `C₁ = C₂ = 1.49618`), 50 particles × 300
+    /// iterations, the smallest budget tried that recovers Table 2 within 1 % on
+    /// noise-free Eq 8 data for every seed.
+    Converging,
 }
 
 impl SwarmBudget {
@@ -107,7 +116,18 @@ impl SwarmBudget {
         match self {
             SwarmBudget::Paper => (50, 20),
             SwarmBudget::Large => (100, 200),
+            SwarmBudget::Converging => (50, 300),
         }
+    }
+
+    /// The swarm's coefficients (and its iterations).
+    pub fn pso(self) -> PsoSettings {
+        let (_, iterations) = self.size();
+        let base = match self {
+            SwarmBudget::Paper | SwarmBudget::Large => PsoSettings::default(),
+            SwarmBudget::Converging => PsoSettings::constriction(),
+        };
+        PsoSettings { iterations, ..base }
     }
 }
 
@@ -153,7 +173,7 @@ impl Default for IdentificationSetup {
             substeps: 10,
             encoder_noise_rad: 5e-4,
             noise_seed: 7,
-            budget: SwarmBudget::Paper,
+            budget: SwarmBudget::Converging,
             swarm_seed: 1,
             bounds: Bounds {
                 lo: [0.0; 3],
@@ -319,17 +339,15 @@ pub fn identify(carr: &Carr, setup: &IdentificationSetup) -> Result<Identificati
         dt: data.dt,
         muscles: [rec(2), rec(3)],
     };
-    let (_, iterations) = setup.budget.size();
     let settings = IdentifySettings {
         pso: PsoSettings {
-            iterations,
             seed: setup.swarm_seed,
-            ..PsoSettings::default()
+            ..setup.budget.pso()
         },
         bounds: setup.bounds,
     };
     let (single, dual) = match setup.budget {
-        SwarmBudget::Paper => (
+        SwarmBudget::Paper | SwarmBudget::Converging => (
             identify_single::<50, 4>(&all, &settings),
             identify_dual::<50>(&upper, &lower, &settings),
         ),

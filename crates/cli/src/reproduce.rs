@@ -111,11 +111,13 @@ struct RowSpec {
     defined: usize,
 }
 
-/// A run: a shipped scenario and overrides, named for its log.
+/// A run: a shipped scenario, maybe a seed and `key=value` overrides (TOML values),
+/// named for its log.
 #[derive(Clone, Debug, PartialEq, Eq, PartialOrd, Ord)]
 struct Job {
     scenario: String,
     seed: Option<u64>,
+    sets: Vec<(String, String)>,
 }
 
 impl Job {
@@ -123,15 +125,38 @@ impl Job {
         Job {
             scenario: name.into(),
             seed: None,
+            sets: Vec::new(),
+        }
+    }
+
+    fn seeded(name: &str, seed: u64) -> Self {
+        Job {
+            seed: Some(seed),
+            ..Job::shipped(name)
         }
     }
 
     fn key(&self) -> String {
-        let base = self.scenario.replace('/', "_");
-        match self.seed {
-            Some(s) => format!("{base}_seed{s}"),
-            None => base,
+        let mut key = self.scenario.replace('/', "_");
+        if let Some(s) = self.seed {
+            key += &format!("_seed{s}");
         }
+        for (k, v) in &self.sets {
+            key += &format!(
+                "_{}-{}",
+                k.rsplit('.').next().unwrap_or(k),
+                v.trim_matches('"')
+            );
+        }
+        key
+    }
+}
+
+/// The CARR run that reports paper B's swarm's identification.
+fn paper_swarm_job() -> Job {
+    Job {
+        sets: vec![("controller.models.budget".into(), "\"paper\"".into())],
+        ..Job::shipped("carr/x_axis_mpc_dual")
     }
 }
 
@@ -338,10 +363,7 @@ fn plans(part: Part) -> Vec<Plan> {
                     .iter()
                     .map(|&s| RowSpec {
                         label: format!("RLS from I = 0.01, seed {s}"),
-                        job: Job {
-                            scenario: "grub/rls".into(),
-                            seed: Some(s),
-                        },
+                        job: Job::seeded("grub/rls", s),
                         paper: vec![None, None, Some(0.4)],
                         defined: usize::MAX,
                     })
@@ -580,12 +602,12 @@ fn jobs_of(parts: &[Part]) -> Vec<Job> {
         match part {
             // The identification is what every CARR run does first (cached per
             // process): one run reports all three models.
-            Part::Identify => add(Job::shipped("carr/x_axis_mpc_dual")),
+            Part::Identify => {
+                add(Job::shipped("carr/x_axis_mpc_dual"));
+                add(paper_swarm_job());
+            }
             // Fig. 3's RLS-estimated model needs the estimate first.
-            Part::Fig3 => add(Job {
-                scenario: "grub/rls".into(),
-                seed: Some(RLS_SEEDS[0]),
-            }),
+            Part::Fig3 => add(Job::seeded("grub/rls", RLS_SEEDS[0])),
             _ => {}
         }
     }
@@ -598,6 +620,13 @@ fn load_job(
     log_dir: Option<&Path>,
 ) -> Result<ScenarioFile, RunError> {
     let mut sets = extra.to_vec();
+    for (k, v) in &job.sets {
+        sets.push(
+            format!("{k}={v}")
+                .parse()
+                .map_err(|e: String| RunError::Runtime(e))?,
+        );
+    }
     if let Some(s) = job.seed {
         sets.push(Override {
             key: "seed".into(),
@@ -739,10 +768,7 @@ fn rls_model_row(
     runs: &BTreeMap<Job, RunOutput>,
     log_dir: Option<&Path>,
 ) -> Result<(Row, Option<PathBuf>), RunError> {
-    let rls = &runs[&Job {
-        scenario: "grub/rls".into(),
-        seed: Some(RLS_SEEDS[0]),
-    }];
+    let rls = &runs[&Job::seeded("grub/rls", RLS_SEEDS[0])];
     let estimate = metric(rls, "inertia_estimate_kg_m2");
     let job = Job::shipped("grub/table1_nominal");
     let sets = [Override {
@@ -781,10 +807,7 @@ fn c1(runs: &BTreeMap<Job, RunOutput>) -> Finding {
     let mut within = 0;
     let mut parts = Vec::new();
     for s in RLS_SEEDS {
-        let out = &runs[&Job {
-            scenario: "grub/rls".into(),
-            seed: Some(s),
-        }];
+        let out = &runs[&Job::seeded("grub/rls", s)];
         let settle = metric(out, "inertia_settling_s");
         let est = metric(out, "inertia_estimate_kg_m2");
         let truth = metric(out, "inertia_truth_kg_m2");
@@ -1028,7 +1051,6 @@ fn c7(runs: &BTreeMap<Job, RunOutput>) -> Finding {
 /// Paper B Table 2 beside the simulated CARR's identification, and PSO on noise-free
 /// Eq 8 data (C5).
 fn identification(runs: &BTreeMap<Job, RunOutput>, jobs: usize) -> (Vec<Section>, Finding) {
-    let out = &runs[&Job::shipped("carr/x_axis_mpc_dual")];
     let columns = [
         "P₁ 1/s²",
         "P₂ 1/s",
@@ -1038,30 +1060,40 @@ fn identification(runs: &BTreeMap<Job, RunOutput>, jobs: usize) -> (Vec<Section>
     ];
     let derived = |m: &PamLinear| vec![m.p1, m.p2, m.p3, m.p3 / m.p1, m.p1.sqrt()];
     let mut rows = Vec::new();
-    for (name, paper) in [
-        ("single", PamLinear::SINGLE),
-        ("upper", PamLinear::UPPER),
-        ("lower", PamLinear::LOWER),
+    for (job, swarm) in [
+        (
+            Job::shipped("carr/x_axis_mpc_dual"),
+            "constriction 50 × 300 (the controllers' default)",
+        ),
+        (paper_swarm_job(), "paper B's swarm, 50 × 20"),
     ] {
-        let ours = PamLinear {
-            p1: metric(out, &format!("{name}_p1")),
-            p2: metric(out, &format!("{name}_p2")),
-            p3: metric(out, &format!("{name}_p3")),
-        };
-        rows.push(Row {
-            label: format!("{name}, PSO 50 × 20 on the simulated CARR"),
-            scenario: "carr/x_axis_mpc_dual".into(),
-            ours: derived(&ours),
-            paper: derived(&paper).into_iter().map(Some).collect(),
-            oscillating: false,
-        });
+        let out = &runs[&job];
+        for (name, paper) in [
+            ("single", PamLinear::SINGLE),
+            ("upper", PamLinear::UPPER),
+            ("lower", PamLinear::LOWER),
+        ] {
+            let ours = PamLinear {
+                p1: metric(out, &format!("{name}_p1")),
+                p2: metric(out, &format!("{name}_p2")),
+                p3: metric(out, &format!("{name}_p3")),
+            };
+            rows.push(Row {
+                label: format!("{name}, {swarm}"),
+                scenario: job.scenario.clone(),
+                ours: derived(&ours),
+                paper: derived(&paper).into_iter().map(Some).collect(),
+                oscillating: false,
+            });
+        }
     }
     let gain_err = (rows[0].ours[3] / rows[0].paper[3].unwrap_or(f64::NAN) - 1.0) * 100.0;
     let wn_err = (rows[0].ours[4] / rows[0].paper[4].unwrap_or(f64::NAN) - 1.0) * 100.0;
     let table2 = Section {
         part: Part::Identify,
         title: "Paper B, Table 2: Eq 8 identified by PSO on the simulated CARR".into(),
-        command: "softctl run carr/x_axis_mpc_dual".into(),
+        command: "softctl run carr/x_axis_mpc_dual [--set controller.models.budget='\"paper\"']"
+            .into(),
         columns: columns.iter().map(|c| c.to_string()).collect(),
         digits: vec![3, 3, 3, 2, 2],
         rows,

@@ -456,11 +456,13 @@ pub enum ModelSource {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Budget {
-    /// Paper B: 50 particles × 20 iterations.
-    #[default]
+    /// Paper B's swarm: W = 0.9, C₁ = C₂ = 2, 50 particles × 20 iterations.
     Paper,
-    /// 100 particles × 200 iterations.
+    /// Paper B's coefficients, 100 particles × 200 iterations.
     Large,
+    /// Constriction coefficients, 50 particles × 300 iterations (default; converges).
+    #[default]
+    Converging,
 }
 
 /// CARR: the Eq 8 models.

@@ -202,14 +202,14 @@ fn the_king_louie_experiments_give_the_readme_figures() {
 #[test]
 fn the_carr_experiments_give_the_readme_table4() {
     let rows: [(&str, f64, f64, f64); 8] = [
-        ("carr/x_axis_pid.toml", 0.0129, 0.0005, 0.4),
+        ("carr/x_axis_pid.toml", 0.0130, 0.0005, 0.4),
         ("carr/x_axis_ilc.toml", 0.399, 0.0056, 103.0),
-        ("carr/x_axis_mpc_single.toml", 0.0043, 0.0005, -0.1),
-        ("carr/x_axis_mpc_dual.toml", 0.0047, 0.0005, -0.1),
+        ("carr/x_axis_mpc_single.toml", 0.0044, 0.0005, -0.1),
+        ("carr/x_axis_mpc_dual.toml", 0.0045, 0.0005, -0.1),
         ("carr/x_and_y_pid.toml", 0.0064, 0.0056, 1.0),
-        ("carr/x_and_y_mpc_single.toml", 0.0021, 0.0012, 0.6),
-        ("carr/rapid_x_pid.toml", 0.0126, 0.0055, 1.2),
-        ("carr/rapid_x_mpc_single.toml", 0.0040, 0.0012, -0.4),
+        ("carr/x_and_y_mpc_single.toml", 0.0022, 0.0013, 0.6),
+        ("carr/rapid_x_pid.toml", 0.0126, 0.0055, 1.1),
+        ("carr/rapid_x_mpc_single.toml", 0.0041, 0.0012, -0.5),
     ];
     for (name, rx, ry, os) in rows {
         let digits = if rx >= 0.1 { 3 } else { 4 };

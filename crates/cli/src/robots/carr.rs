@@ -170,6 +170,7 @@ fn models(file: &ScenarioFile, truth: &Carr) -> Result<ModelsUsed, RunError> {
                 budget: match section.budget.unwrap_or_default() {
                     Budget::Paper => SwarmBudget::Paper,
                     Budget::Large => SwarmBudget::Large,
+                    Budget::Converging => SwarmBudget::Converging,
                 },
                 swarm_seed: section
                     .swarm_seed
