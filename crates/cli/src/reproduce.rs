@@ -344,6 +344,11 @@ fn plans(part: Part) -> Vec<Plan> {
                     row("model I = 0.01 kg·m²", "grub/wrong_model_nominal", &[]),
                     row("model I = 0.1 kg·m²", "grub/table1_nominal", &[]),
                     row("model I = 1 kg·m²", "grub/fig3_inertia_1", &[]),
+                    row(
+                        "model I = the RLS estimate of grub/rls",
+                        "grub/fig3_rls_estimated",
+                        &[],
+                    ),
                 ],
                 notes: vec![
                     "Paper A (hardware, a figure without numbers): I = 0.01 tracked better than \
@@ -599,16 +604,11 @@ fn jobs_of(parts: &[Part]) -> Vec<Job> {
                 add(r.job);
             }
         }
-        match part {
-            // The identification is what every CARR run does first (cached per
-            // process): one run reports all three models.
-            Part::Identify => {
-                add(Job::shipped("carr/x_axis_mpc_dual"));
-                add(paper_swarm_job());
-            }
-            // Fig. 3's RLS-estimated model needs the estimate first.
-            Part::Fig3 => add(Job::seeded("grub/rls", RLS_SEEDS[0])),
-            _ => {}
+        // The identification is what every CARR run does first (cached per process):
+        // one run reports all three models, for each swarm.
+        if *part == Part::Identify {
+            add(Job::shipped("carr/x_axis_mpc_dual"));
+            add(paper_swarm_job());
         }
     }
     jobs
@@ -672,25 +672,13 @@ pub fn reproduce(
     }
     let mut sections = Vec::new();
     let mut findings = Vec::new();
-    let mut extra_runs = 0;
     for part in &parts {
         for plan in plans(*part) {
             sections.push(section(&plan, &runs));
         }
         match part {
             Part::Table1 => findings.push(c2(&runs)),
-            Part::Fig3 => {
-                let (row, log) = rls_model_row(&runs, log_dir)?;
-                extra_runs += 1;
-                logs.extend(log);
-                if let Some(s) = sections
-                    .iter_mut()
-                    .find(|s| s.part == Part::Fig3 && s.title.contains("Fig. 3"))
-                {
-                    s.rows.push(row);
-                }
-                findings.push(c1(&runs));
-            }
+            Part::Fig3 => findings.push(c1(&runs)),
             Part::Table2 => findings.push(c3(&runs)),
             Part::PickPlace => findings.push(c4(&runs)),
             Part::Identify => {
@@ -709,7 +697,7 @@ pub fn reproduce(
     Ok(Reproduction {
         sections,
         findings,
-        runs: total + extra_runs,
+        runs: total,
         logs,
         figures,
     })
@@ -761,42 +749,6 @@ fn section(plan: &Plan, runs: &BTreeMap<Job, RunOutput>) -> Section {
         rows,
         notes: plan.notes.clone(),
     }
-}
-
-/// Fig. 3's fourth model: nominal MPC on the inertia RLS estimated (seed 1).
-fn rls_model_row(
-    runs: &BTreeMap<Job, RunOutput>,
-    log_dir: Option<&Path>,
-) -> Result<(Row, Option<PathBuf>), RunError> {
-    let rls = &runs[&Job::seeded("grub/rls", RLS_SEEDS[0])];
-    let estimate = metric(rls, "inertia_estimate_kg_m2");
-    let job = Job::shipped("grub/table1_nominal");
-    let sets = [Override {
-        key: "model.inertia_kg_m2".into(),
-        value: toml::Value::Float(estimate),
-    }];
-    let mut file = load_job(&job, &sets, log_dir)?;
-    if let Some(dir) = log_dir {
-        file.scenario.log.path = Some(dir.join("grub_fig3_rls_estimated.mcap"));
-    }
-    let out = crate::robots::run(
-        &file,
-        &RunOptions {
-            out_dir: None,
-            no_log: log_dir.is_none(),
-        },
-    )?;
-    let row = Row {
-        label: format!("model I = RLS estimate ({estimate:.4} kg·m², seed 1)"),
-        scenario: format!("grub/table1_nominal --set model.inertia_kg_m2={estimate}"),
-        ours: grub_columns()
-            .iter()
-            .map(|c| metric(&out, &c.metric) * c.scale)
-            .collect(),
-        paper: vec![None; 3],
-        oscillating: metric(&out, "oscillating") == 1.0,
-    };
-    Ok((row, out.log))
 }
 
 fn job_metric(runs: &BTreeMap<Job, RunOutput>, scenario: &str, name: &str) -> f64 {

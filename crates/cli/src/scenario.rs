@@ -165,6 +165,10 @@ pub struct ModelSection {
     /// Grub: the model's inertia, kg·m² (paper A: 0.1; Fig. 3 also 0.01 and 1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub inertia_kg_m2: Option<f64>,
+    /// Grub: the model's inertia from the final RLS estimate of another scenario's run
+    /// (paper A Fig. 3's "RLS-estimated" model), relative to this file.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inertia_from: Option<PathBuf>,
 }
 is_empty_section!(ModelSection);
 

@@ -513,3 +513,74 @@ fn reproduce_sets_each_run_beside_the_paper_and_writes_its_report() {
     assert!(err.contains("`table9` is not a part"), "{err}");
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn a_model_inertia_from_an_rls_run_is_that_runs_estimate() {
+    let dir = scratch("inertia-from");
+    let rls = write(
+        &dir,
+        "rls.toml",
+        &GOOD.replace(
+            "[controller.mpc]",
+            "[controller.rls]\ninitial_inertia_kg_m2 = 0.01\n\n[controller.mpc]",
+        ),
+    );
+    let from = write(
+        &dir,
+        "from.toml",
+        &GOOD.replace(
+            "[controller]",
+            "[model]\ninertia_from = \"rls.toml\"\n\n[controller]",
+        ),
+    );
+    let (code, out, err) = softctl(&["run", &rls, "--no-log", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let estimate = serde_json::from_str::<serde_json::Value>(out.trim()).unwrap()["metrics"]
+        ["inertia_estimate_kg_m2"]
+        .as_f64()
+        .unwrap();
+    // The same run with the model's inertia given as that number: the same metrics.
+    let given = write(
+        &dir,
+        "given.toml",
+        &GOOD.replace(
+            "[controller]",
+            &format!("[model]\ninertia_kg_m2 = {estimate:?}\n\n[controller]"),
+        ),
+    );
+    let (c1, a, e1) = softctl(&["run", &from, "--no-log", "--json"]);
+    let (c2, b, e2) = softctl(&["run", &given, "--no-log", "--json"]);
+    assert_eq!((c1, c2), (0, 0), "{e1}{e2}");
+    let (a, b): (serde_json::Value, serde_json::Value) = (
+        serde_json::from_str(a.trim()).unwrap(),
+        serde_json::from_str(b.trim()).unwrap(),
+    );
+    assert_eq!(a["metrics"], b["metrics"]);
+    // A run without an estimate, and two ways at once, are named errors.
+    let none = write(
+        &dir,
+        "none.toml",
+        &GOOD.replace(
+            "[controller]",
+            "[model]\ninertia_from = \"given.toml\"\n\n[controller]",
+        ),
+    );
+    let (code, _, err) = softctl(&["run", &none, "--no-log"]);
+    assert_eq!(code, 2);
+    assert!(
+        err.contains("model.inertia_from") && err.contains("no RLS estimate"),
+        "{err}"
+    );
+    let both = write(
+        &dir,
+        "both.toml",
+        &GOOD.replace(
+            "[controller]",
+            "[model]\ninertia_from = \"rls.toml\"\ninertia_kg_m2 = 0.1\n\n[controller]",
+        ),
+    );
+    let (code, _, err) = softctl(&["run", &both, "--no-log"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("one way"), "{err}");
+    std::fs::remove_dir_all(dir).unwrap();
+}

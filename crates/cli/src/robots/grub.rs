@@ -113,7 +113,27 @@ fn truth(file: &ScenarioFile) -> Check<Grub> {
     Ok(Grub::new(params))
 }
 
-fn model(file: &ScenarioFile) -> Check<Grub> {
+/// The controller's model: its inertia given, or RLS-estimated by another scenario's
+/// run (`model.inertia_from`), or its payload given.
+fn model(file: &ScenarioFile, depth: usize) -> Result<Grub, RunError> {
+    let m = &file.scenario.model;
+    let Some(path) = &m.inertia_from else {
+        return given_model(file).map_err(|e| RunError::from(file.locate(e)));
+    };
+    let key = "model.inertia_from";
+    if m.inertia_kg_m2.is_some() || m.payload_kg.is_some() || m.payload_lb.is_some() {
+        return Err(file
+            .locate(FieldError::new(
+                key,
+                "give the model's inertia one way: inertia_kg_m2, inertia_from or a payload",
+            ))
+            .into());
+    }
+    let inertia = super::estimated_inertia(file, key, path, depth)?;
+    Ok(model_with_inertia(inertia))
+}
+
+fn given_model(file: &ScenarioFile) -> Check<Grub> {
     let m = &file.scenario.model;
     let link = GrubParams::default().link_inertia;
     match (
@@ -186,7 +206,7 @@ fn mpc_settings(
     let loc = |e: FieldError| RunError::from(file.locate(e));
     let c = &file.scenario.controller;
     let mut s = GrubMpcSettings {
-        model: model(file).map_err(loc)?,
+        model: model(file, depth)?,
         dt,
         inertia_estimate: inertia_estimate(file, truth).map_err(loc)?,
         velocity_tau: velocity_tau(file, GrubMpcSettings::default().velocity_tau).map_err(loc)?,

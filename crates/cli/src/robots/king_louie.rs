@@ -139,6 +139,7 @@ fn arm_payload(file: &ScenarioFile) -> Check<(f64, f64)> {
         ),
         (p.friction_nm.is_some(), "plant.friction_nm"),
         (s.model.inertia_kg_m2.is_some(), "model.inertia_kg_m2"),
+        (s.model.inertia_from.is_some(), "model.inertia_from"),
         (s.noise.encoder_rad.is_some(), "noise.encoder_rad"),
         (s.controller.pid.is_some(), "controller.pid"),
         (s.controller.ilc.is_some(), "controller.ilc"),

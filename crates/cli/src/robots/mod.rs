@@ -515,6 +515,42 @@ fn theta0<const J: usize, const L: usize>(
     Ok(nalgebra::SMatrix::zeros())
 }
 
+/// The final RLS inertia estimate of the scenario at `path` (relative to `file`), run
+/// without a log: paper A Fig. 3's RLS-estimated model.
+fn estimated_inertia(
+    file: &ScenarioFile,
+    key: &str,
+    path: &std::path::Path,
+    depth: usize,
+) -> Result<f64, RunError> {
+    let fail = |message: String| -> RunError { file.locate(FieldError::new(key, message)).into() };
+    if depth >= 4 {
+        return Err(fail("scenarios nest more than 4 deep".into()));
+    }
+    let path = file.resolve(path);
+    let inner = ScenarioFile::load(&path, &[]).map_err(|e| fail(format!("{e}")))?;
+    let out = run_nested(
+        &inner,
+        &RunOptions {
+            no_log: true,
+            ..RunOptions::default()
+        },
+        depth + 1,
+    )?;
+    let link = softctl_plant::grub::GrubParams::default().link_inertia;
+    match out.metrics.get("inertia_estimate_kg_m2") {
+        Some(i) if i.is_finite() && i >= link && i <= 100.0 => Ok(i),
+        Some(i) => Err(fail(format!(
+            "{}: its estimate {i} kg·m² is outside the bare link's {link:.4}–100",
+            path.display()
+        ))),
+        None => Err(fail(format!(
+            "{}: its run has no RLS estimate (it needs [controller.rls])",
+            path.display()
+        ))),
+    }
+}
+
 /// Final θ of the θ₀ scenarios run in this process.
 static THETA_RUNS: std::sync::Mutex<Vec<(crate::Scenario, Vec<Vec<f64>>)>> =
     std::sync::Mutex::new(Vec::new());
