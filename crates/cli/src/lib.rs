@@ -11,6 +11,7 @@
 //! ```
 
 pub mod engine;
+pub mod figures;
 pub mod identification;
 pub mod log;
 pub mod metrics;

@@ -71,6 +71,10 @@ enum Command {
         /// Print each review as one JSON object per line.
         #[arg(long)]
         json: bool,
+        /// Draw the logs, overlaid, into this PNG: per joint or axis the goal, the
+        /// angle and the reference tracked, the inputs, and MRAC's Ω.
+        #[arg(long, value_name = "OUT.png")]
+        plot: Option<PathBuf>,
     },
     /// Runs a sweep: a base scenario over a grid or list of overrides, every point in
     /// parallel; writes one row of metrics per point to `DIR/<sweep>.csv`.
@@ -266,8 +270,9 @@ fn real_main(command: Command) -> Result<(), Failure> {
             }
             Ok(())
         }
-        Command::Review { logs, json } => {
+        Command::Review { logs, json, plot } => {
             let mut first_error = None;
+            let mut reviewed = Vec::new();
             for path in &logs {
                 match softctl_cli::robots::review(path) {
                     Ok(r) => {
@@ -287,11 +292,24 @@ fn real_main(command: Command) -> Result<(), Failure> {
                                 ),
                             }
                         }
+                        reviewed.push(r.run);
                     }
                     Err(e) => {
                         eprintln!("softctl: error: {e}");
                         first_error.get_or_insert(Failure::from(e));
                     }
+                }
+            }
+            if let (Some(out), false) = (&plot, reviewed.is_empty()) {
+                let named: Vec<(&RunOutput, &str)> =
+                    reviewed.iter().map(|r| (r, r.name.as_str())).collect();
+                let figure =
+                    softctl_cli::figures::runs_figure(&named).map_err(|e| Failure(2, e))?;
+                prepare_log(out)?;
+                std::fs::write(out, figure.png())
+                    .map_err(|e| Failure(1, format!("{}: {e}", out.display())))?;
+                if !json {
+                    say!("plot: {}", out.display());
                 }
             }
             match first_error {

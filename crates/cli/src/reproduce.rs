@@ -13,7 +13,8 @@
 //! `softctl run NAME` gives the same figures. Findings C1–C7 each state the paper's
 //! claim, what the simulation shows, with numbers, and whether it reproduces.
 
-use crate::plot::{Figure, Panel, Series};
+use crate::figures::{error_panel, panel};
+use crate::plot::Figure;
 use crate::robots::{run_many, RunError, RunOptions, RunOutput};
 use crate::scenario::{Override, ScenarioFile};
 use softctl_adapt::identify::{identify_dual, identify_single, synthetic, IdentifySettings};
@@ -1194,80 +1195,15 @@ fn parallel_map<T: Sync, R: Send + Default + Clone>(
     out.into_inner().unwrap_or_default()
 }
 
-/// `(t, field · scale)` of a run's topic, every `every`-th tick.
-fn trace(out: &RunOutput, topic: usize, field: &str, scale: f64) -> Vec<(f64, f64)> {
-    let values = out.memory.column(topic, field).unwrap_or_default();
-    let every = (out.memory.len() / 1500).max(1);
-    out.memory
-        .t()
+/// The runs of `lines` (`(scenario, label)`) that ran.
+fn pick<'a>(
+    runs: &'a BTreeMap<Job, RunOutput>,
+    lines: &[(&str, &'a str)],
+) -> Vec<(&'a RunOutput, &'a str)> {
+    lines
         .iter()
-        .zip(values)
-        .step_by(every)
-        .map(|(t, v)| (*t, v * scale))
+        .filter_map(|(s, label)| runs.get(&Job::shipped(s)).map(|out| (out, *label)))
         .collect()
-}
-
-/// One panel: the reference of the first run, then each run's measured value.
-fn panel(
-    title: &str,
-    y_label: &str,
-    runs: &BTreeMap<Job, RunOutput>,
-    lines: &[(&str, &str)],
-    reference: (usize, &str),
-    value: (usize, &str),
-    scale: f64,
-) -> Panel {
-    let mut series = Vec::new();
-    if let Some(first) = lines.first().and_then(|(s, _)| runs.get(&Job::shipped(s))) {
-        series.push(Series::new(
-            "goal",
-            0,
-            trace(first, reference.0, reference.1, scale),
-        ));
-    }
-    for (i, (scenario, label)) in lines.iter().enumerate() {
-        if let Some(out) = runs.get(&Job::shipped(scenario)) {
-            series.push(Series::new(
-                label,
-                i + 1,
-                trace(out, value.0, value.1, scale),
-            ));
-        }
-    }
-    Panel {
-        title: title.into(),
-        x_label: "t (s)".into(),
-        y_label: y_label.into(),
-        series,
-    }
-}
-
-/// One panel of tracking errors `reference − measured` of each run.
-fn error_panel(
-    title: &str,
-    y_label: &str,
-    runs: &BTreeMap<Job, RunOutput>,
-    lines: &[(&str, &str)],
-    reference: (usize, &str),
-    value: (usize, &str),
-) -> Panel {
-    let series = lines
-        .iter()
-        .enumerate()
-        .filter_map(|(i, (scenario, label))| {
-            let out = runs.get(&Job::shipped(scenario))?;
-            let r = trace(out, reference.0, reference.1, 1.0);
-            let y = trace(out, value.0, value.1, 1.0);
-            let e = r.iter().zip(&y).map(|(a, b)| (a.0, a.1 - b.1)).collect();
-            Some(Series::new(label, i + 1, e))
-        })
-        .collect();
-    Panel {
-        title: title.into(),
-        x_label: "t (s)".into(),
-        y_label: y_label.into(),
-        series,
-    }
 }
 
 /// Paper A's figure (Table I and Table II with 3 lb) and paper B's (Table 4's X axis and
@@ -1280,27 +1216,32 @@ fn figures(parts: &[Part], runs: &BTreeMap<Job, RunOutput>) -> Vec<(String, Figu
         a.push(panel(
             "Table I: the Grub with 3 lb",
             "q (deg)",
-            runs,
-            &[
-                ("grub/table1_nominal", "nominal MPC"),
-                ("grub/table1_mrac_mpc", "MRAC/MPC"),
-            ],
+            &pick(
+                runs,
+                &[
+                    ("grub/table1_nominal", "nominal MPC"),
+                    ("grub/table1_mrac_mpc", "MRAC/MPC"),
+                ],
+            ),
             (REFERENCE, "q_goal_rad"),
             (STATE, "q_rad"),
             DEG,
         ));
     }
     if parts.contains(&Part::Table2) {
+        let lines = pick(
+            runs,
+            &[
+                ("king_louie/steps_paper_nominal_3lb", "nominal (Eq 6)"),
+                ("king_louie/steps_mrac_mpc_3lb", "MRAC/MPC"),
+                ("king_louie/steps_nominal_3lb", "offset-free (not paper's)"),
+            ],
+        );
         for link in 2..=4 {
             a.push(panel(
                 &format!("Table II: King Louie link {link}, 3 lb unknown"),
                 &format!("q{link} (deg)"),
-                runs,
-                &[
-                    ("king_louie/steps_paper_nominal_3lb", "nominal (Eq 6)"),
-                    ("king_louie/steps_mrac_mpc_3lb", "MRAC/MPC"),
-                    ("king_louie/steps_nominal_3lb", "offset-free (not paper's)"),
-                ],
+                &lines,
                 (REFERENCE, &format!("q_goal{link}_rad")),
                 (STATE, &format!("q{link}_rad")),
                 DEG,
@@ -1318,42 +1259,45 @@ fn figures(parts: &[Part], runs: &BTreeMap<Job, RunOutput>) -> Vec<(String, Figu
         ));
     }
     if parts.contains(&Part::Table4) {
-        let lines = |e: &str| -> Vec<(String, &'static str)> {
-            [
-                ("pid", "PID retuned"),
-                ("ilc_retuned", "ILC retuned"),
-                ("mpc_single", "MPC single"),
-                ("mpc_dual", "MPC dual"),
-            ]
+        let names: Vec<(String, &str)> = ["x_axis", "rapid_x"]
             .iter()
-            .map(|(s, l)| (format!("carr/{e}_{s}"), *l))
-            .collect()
+            .flat_map(|e| {
+                [
+                    ("pid", "PID retuned"),
+                    ("ilc_retuned", "ILC retuned"),
+                    ("mpc_single", "MPC single"),
+                    ("mpc_dual", "MPC dual"),
+                ]
+                .map(|(s, l)| (format!("carr/{e}_{s}"), l))
+            })
+            .collect();
+        let lines = |e: &str| {
+            let wanted: Vec<(&str, &str)> = names
+                .iter()
+                .filter(|(s, _)| s.starts_with(&format!("carr/{e}_")))
+                .map(|(s, l)| (s.as_str(), *l))
+                .collect();
+            pick(runs, &wanted)
         };
-        let mut b = Vec::new();
         let x_axis = lines("x_axis");
-        let refs: Vec<(&str, &str)> = x_axis.iter().map(|(s, n)| (s.as_str(), *n)).collect();
-        b.push(panel(
+        let mut b = vec![panel(
             "Table 4, X axis: theta_x",
             "theta_x (rad)",
-            runs,
-            &refs[2..3],
+            x_axis.get(2..3).unwrap_or(&[]),
             (REFERENCE, "theta_x_rad"),
             (MEASUREMENT, "theta_x_rad"),
             1.0,
-        ));
+        )];
         for (e, title, axis) in [
             ("x_axis", "Table 4, X axis: theta_x error", "x"),
             ("rapid_x", "Table 4, Rapid X axis: theta_x error", "x"),
             ("rapid_x", "Table 4, Rapid X axis: theta_y error", "y"),
         ] {
-            let l = lines(e);
-            let refs: Vec<(&str, &str)> = l.iter().map(|(s, n)| (s.as_str(), *n)).collect();
             let field = format!("theta_{axis}_rad");
             b.push(error_panel(
                 title,
                 &format!("setpoint - theta_{axis} (rad)"),
-                runs,
-                &refs,
+                &lines(e),
                 (REFERENCE, &field),
                 (MEASUREMENT, &field),
             ));

@@ -584,3 +584,38 @@ fn a_model_inertia_from_an_rls_run_is_that_runs_estimate() {
     assert!(err.contains("one way"), "{err}");
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn review_plots_logs_of_one_robot_overlaid_and_refuses_to_mix_robots() {
+    let dir = scratch("review-plot");
+    let d = dir.display().to_string();
+    let good = write(&dir, "good.toml", GOOD);
+    let light = write(
+        &dir,
+        "light.toml",
+        &GOOD.replace("payload_kg = 1.0", "payload_kg = 0.2"),
+    );
+    let (code, _, err) = softctl(&["run", &good, &light, "-o", &d]);
+    assert_eq!(code, 0, "{err}");
+    let (code, _, err) = softctl(&[
+        "run",
+        "king_louie/steps_nominal_0lb",
+        "--set",
+        "duration_s=1.0",
+        "-o",
+        &d,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let logs = ["good.mcap", "light.mcap"].map(|l| dir.join(l).display().to_string());
+    let png = dir.join("both.png").display().to_string();
+    let (code, out, err) = softctl(&["review", &logs[0], &logs[1], "--plot", &png]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("plot: "), "{out}");
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    let arm = dir.join("steps_nominal_0lb.mcap").display().to_string();
+    let (code, _, err) = softctl(&["review", &logs[0], &arm, "--plot", &png]);
+    assert_eq!(code, 2);
+    assert!(err.contains("overlay runs of one robot"), "{err}");
+    std::fs::remove_dir_all(dir).unwrap();
+}
