@@ -619,3 +619,32 @@ fn review_plots_logs_of_one_robot_overlaid_and_refuses_to_mix_robots() {
     assert!(err.contains("overlay runs of one robot"), "{err}");
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn the_output_folder_removed_during_a_run_is_an_error_naming_the_log() {
+    let dir = scratch("removed");
+    let out = dir.join("logs");
+    let child = Command::new(env!("CARGO_BIN_EXE_softctl"))
+        .args(["run", "king_louie/pick_place_nominal", "-o"])
+        .arg(&out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Once the log is being written, the folder goes.
+    let part = out.join("pick_place_nominal.mcap.part");
+    let start = std::time::Instant::now();
+    while !part.exists() && start.elapsed().as_secs() < 60 {
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    assert!(part.exists(), "the run never started its log");
+    std::fs::remove_dir_all(&out).unwrap();
+    let done = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&done.stderr);
+    assert_eq!(done.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("pick_place_nominal.mcap") && !err.contains("panicked"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(dir).unwrap();
+}

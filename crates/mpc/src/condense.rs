@@ -488,6 +488,14 @@ impl<
         })
     }
 
+    /// `u` clipped to the input box (physical units).
+    pub fn clip_to_box(&self, u: &SVector<f64, NU>) -> SVector<f64, NU> {
+        SVector::from_fn(|a, _| {
+            let s = self.scaling.input[a];
+            u[a].max(self.u_min[a] * s).min(self.u_max[a] * s)
+        })
+    }
+
     /// The predicted output `y_k` (`1 ≤ k ≤ N`, physical) for decision vector `z`,
     /// using the free response of the last update.
     pub fn predicted_output(&self, z: &[f64; NZ], k: usize) -> SVector<f64, NY> {

@@ -205,7 +205,8 @@ where
     ///
     /// The returned input is always finite and inside the box and the rate window. If
     /// any argument holds NaN or an infinity, nothing is solved: the status is
-    /// [`SolveStatus::NonFiniteInput`] and the input is the previous safe one. If the
+    /// [`SolveStatus::NonFiniteInput`] and the input is `u_prev` held (clipped to the
+    /// box), or the previous safe one when `u_prev` itself is not finite. If the
     /// solver stops early, the status says so and the input is its last iterate clipped
     /// to the box ∩ rate window.
     pub fn step(
@@ -220,6 +221,11 @@ where
             && setpoint.is_finite()
             && disturbance.is_finite();
         if !finite {
+            // Holding the input applied last keeps the rate window; before any step, the
+            // safe input alone might be a jump away from it.
+            if u_prev.iter().all(|v| v.is_finite()) {
+                self.last_safe = self.condensed.clip_to_box(u_prev);
+            }
             return StepResult {
                 u: self.last_safe,
                 info: SolveInfo {

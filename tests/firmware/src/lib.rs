@@ -114,6 +114,19 @@ pub fn calibrate(clock: &Clock) {
     let start = clock.now();
     let overhead = clock.since(start);
     let start = clock.now();
+    nops();
+    let ticks = clock.since(start);
+    line(format_args!(
+        "calibration {CALIBRATION_INSTRUCTIONS} {ticks}"
+    ));
+    line(format_args!("overhead {overhead}"));
+}
+
+/// The calibration block, in a function of its own: the assembler expands `.rept` to
+/// 80 KB of code that the compiler's size estimate of the asm does not see, so a
+/// constant pool of a function this block were inlined into could end out of reach.
+#[inline(never)]
+fn nops() {
     // SAFETY: `nop`s touch no register and no memory.
     unsafe {
         core::arch::asm!(
@@ -123,11 +136,6 @@ pub fn calibrate(clock: &Clock) {
             options(nomem, nostack, preserves_flags)
         );
     }
-    let ticks = clock.since(start);
-    line(format_args!(
-        "calibration {CALIBRATION_INSTRUCTIONS} {ticks}"
-    ));
-    line(format_args!("overhead {overhead}"));
 }
 
 /// Word painted below the stack pointer before the steps run.
