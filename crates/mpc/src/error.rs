@@ -77,7 +77,8 @@ pub enum SolveStatus {
     /// clipped as for [`SolveStatus::IterationLimit`].
     Infeasible,
     /// The state, setpoint, disturbance or previous input held NaN or an infinity;
-    /// nothing was solved and the previous safe input is returned.
+    /// nothing was solved and the previous input is held (clipped to the box; the
+    /// last safe one when the previous input itself is not finite).
     NonFiniteInput,
     /// The backend failed (Clarabel only: numerical trouble or a refused update).
     BackendFailure,
@@ -97,7 +98,7 @@ impl fmt::Display for SolveStatus {
             SolveStatus::IterationLimit => "iteration limit reached; input clipped to the limits",
             SolveStatus::Infeasible => "constraints infeasible; input clipped to the limits",
             SolveStatus::NonFiniteInput => {
-                "non-finite state, setpoint, disturbance or input; previous safe input held"
+                "non-finite state, setpoint, disturbance or input; previous input held"
             }
             SolveStatus::BackendFailure => "QP backend failed; input clipped to the limits",
         })
