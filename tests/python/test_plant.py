@@ -259,3 +259,19 @@ def test_every_error_is_a_softctl_error_of_the_builtin_kind():
         softctl.carr_lengths("abc")
     with pytest.raises(softctl.Error):
         softctl.Grub(payload_kg=-1.0)
+
+
+def test_a_sweep_gives_the_same_table_on_one_and_on_two_threads():
+    import os
+
+    path = os.path.join(os.path.dirname(__file__), "..", "..", "sweeps", "grub_payload.toml")
+    one = softctl.sweep(path, jobs=1)
+    two = softctl.sweep(path, jobs=2)
+    assert list(one.keys()) == list(two.keys())
+    for name in one.keys():
+        a, b = np.asarray(one[name]), np.asarray(two[name])
+        if a.dtype.kind == "f":
+            np.testing.assert_array_equal(a, b)
+        else:
+            assert list(a) == list(b)
+    assert len(np.asarray(one["point"])) == 26

@@ -399,6 +399,16 @@ fn real_main(command: Command) -> Result<(), Failure> {
                 .map_err(|e| Failure(2, e.to_string()))?;
             std::fs::write(&table_path, table.csv())
                 .map_err(|e| Failure(1, format!("{}: {e}", table_path.display())))?;
+            let spec = sweep.file.plot.clone().unwrap_or_default();
+            let plot_path = dir.join(format!("{stem}.png"));
+            let plotted = match table.figure(&sweep.keys, &spec, &stem) {
+                Some(figure) => {
+                    std::fs::write(&plot_path, figure.png())
+                        .map_err(|e| Failure(1, format!("{}: {e}", plot_path.display())))?;
+                    true
+                }
+                None => false,
+            };
             let status = table
                 .columns
                 .iter()
@@ -413,6 +423,9 @@ fn real_main(command: Command) -> Result<(), Failure> {
                 start.elapsed().as_secs_f64(),
                 table_path.display()
             );
+            if plotted {
+                say!("plot: {}", plot_path.display());
+            }
             for r in table.rows.iter().filter(|r| r[status] != "ok").take(10) {
                 say!("  point {}: {}", r[0], r[status]);
             }

@@ -19,6 +19,7 @@
 //! (`ok`, or the error of a point that failed: a bad override fails its own row only),
 //! and one column per metric, in the order the first run that has it names them.
 
+use crate::plot::{Figure, Panel, Series};
 use crate::robots::{run_many, RunOptions};
 use crate::scenario::{Override, ScenarioError, ScenarioFile};
 use serde::Deserialize;
@@ -42,6 +43,24 @@ pub struct SweepFile {
     /// Explicit points, each a table of `key = value` overrides.
     #[serde(default)]
     pub points: Vec<toml::Table>,
+    /// The summary plot (default: the first numeric swept key other than `seed`
+    /// against the runs' goal errors).
+    #[serde(default)]
+    pub plot: Option<PlotSpec>,
+}
+
+/// What a sweep's summary plot draws: `y` against `x`, one line per combination of the
+/// other swept keys (`seed` averaged out).
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlotSpec {
+    /// The swept key on the x axis (its values must be numbers).
+    #[serde(default)]
+    pub x: Option<String>,
+    /// Metrics, one panel each (default: every `…goal_error_rad`, else `rmse_x_rad`
+    /// and `rmse_y_rad`).
+    #[serde(default)]
+    pub y: Vec<String>,
 }
 
 /// One point: its overrides.
@@ -88,6 +107,108 @@ impl Table {
                 .map(|r| r[k].parse().unwrap_or(f64::NAN))
                 .collect(),
         )
+    }
+}
+
+impl Table {
+    /// The summary plot of the sweep `keys` made: each of `spec`'s metrics against its
+    /// `x` key, one line per combination of the other swept keys, averaged over `seed`
+    /// (rows that failed left out). `None` when no swept key is numeric.
+    pub fn figure(&self, keys: &[String], spec: &PlotSpec, title: &str) -> Option<Figure> {
+        let status = self.columns.iter().position(|c| c == "status")?;
+        let rows: Vec<&Vec<String>> = self.rows.iter().filter(|r| r[status] == "ok").collect();
+        let key_col = |k: &str| self.columns.iter().position(|c| c == k);
+        let numeric =
+            |k: &str| key_col(k).is_some_and(|c| rows.iter().all(|r| r[c].parse::<f64>().is_ok()));
+        let x = match &spec.x {
+            Some(x) => x.clone(),
+            None => keys.iter().find(|k| *k != "seed" && numeric(k))?.clone(),
+        };
+        if !numeric(&x) || rows.is_empty() {
+            return None;
+        }
+        let metrics: Vec<String> = if spec.y.is_empty() {
+            let goal: Vec<String> = self
+                .columns
+                .iter()
+                .filter(|c| c.ends_with("goal_error_rad"))
+                .cloned()
+                .collect();
+            if goal.is_empty() {
+                ["rmse_x_rad", "rmse_y_rad"]
+                    .iter()
+                    .filter(|m| key_col(m).is_some())
+                    .map(|m| m.to_string())
+                    .collect()
+            } else {
+                goal
+            }
+        } else {
+            spec.y.clone()
+        };
+        let xc = key_col(&x)?;
+        let groups: Vec<usize> = keys
+            .iter()
+            .filter(|k| **k != x && *k != "seed")
+            .filter_map(|k| key_col(k))
+            .collect();
+        let label = |r: &Vec<String>| {
+            let parts: Vec<&str> = groups.iter().map(|&g| r[g].as_str()).collect();
+            if parts.is_empty() {
+                "all".to_string()
+            } else {
+                parts.join(", ")
+            }
+        };
+        let mut labels: Vec<String> = Vec::new();
+        for r in &rows {
+            let l = label(r);
+            if !labels.contains(&l) {
+                labels.push(l);
+            }
+        }
+        let panels = metrics
+            .iter()
+            .filter_map(|m| {
+                let mc = key_col(m)?;
+                let series = labels
+                    .iter()
+                    .enumerate()
+                    .map(|(i, l)| {
+                        // Mean over the rows (seeds) at each x.
+                        let mut points: Vec<(f64, f64, usize)> = Vec::new();
+                        for r in rows.iter().filter(|r| label(r) == *l) {
+                            let xv: f64 = r[xc].parse().unwrap_or(f64::NAN);
+                            let yv: f64 = r[mc].parse().unwrap_or(f64::NAN);
+                            match points.iter_mut().find(|p| p.0 == xv) {
+                                Some(p) => {
+                                    p.1 += yv;
+                                    p.2 += 1;
+                                }
+                                None => points.push((xv, yv, 1)),
+                            }
+                        }
+                        points.sort_by(|a, b| a.0.total_cmp(&b.0));
+                        Series::new(
+                            l,
+                            i + 1,
+                            points.iter().map(|p| (p.0, p.1 / p.2 as f64)).collect(),
+                        )
+                    })
+                    .collect();
+                Some(Panel {
+                    title: format!("{m} against {x}"),
+                    x_label: x.clone(),
+                    y_label: m.clone(),
+                    series,
+                })
+            })
+            .collect::<Vec<_>>();
+        (!panels.is_empty()).then(|| Figure {
+            title: title.to_string(),
+            columns: panels.len().min(2),
+            panels,
+        })
     }
 }
 
@@ -327,6 +448,60 @@ impl Sweep {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_summary_plot_averages_seeds_per_line_and_sorts_by_x() {
+        let row = |x: &str, kind: &str, seed: &str, e: &str| {
+            vec![
+                "0".into(),
+                x.into(),
+                kind.into(),
+                seed.into(),
+                "ok".into(),
+                e.into(),
+            ]
+        };
+        let table = Table {
+            columns: [
+                "point",
+                "plant.payload_lb",
+                "controller.kind",
+                "seed",
+                "status",
+                "goal_error_rad",
+            ]
+            .map(String::from)
+            .to_vec(),
+            rows: vec![
+                row("1.0", "mpc", "1", "0.2"),
+                row("0.0", "mpc", "1", "0.1"),
+                row("1.0", "mpc", "2", "0.4"),
+                row("0.0", "mrac-mpc", "1", "0.5"),
+                vec![
+                    "4".into(),
+                    "2.0".into(),
+                    "mpc".into(),
+                    "1".into(),
+                    "boom".into(),
+                    String::new(),
+                ],
+            ],
+        };
+        let keys = ["plant.payload_lb", "controller.kind", "seed"].map(String::from);
+        let f = table.figure(&keys, &PlotSpec::default(), "t").unwrap();
+        assert_eq!(f.panels.len(), 1);
+        let s = &f.panels[0].series;
+        assert_eq!(
+            (s[0].label.as_str(), s[1].label.as_str()),
+            ("mpc", "mrac-mpc")
+        );
+        // Seeds 1 and 2 at 1 lb average to 0.3; the failed row is left out.
+        assert_eq!(s[0].points, vec![(0.0, 0.1), (1.0, (0.2 + 0.4) / 2.0)]);
+        assert_eq!(s[1].points, vec![(0.0, 0.5)]);
+        // No numeric key but the seed: no plot.
+        let keys = ["controller.kind", "seed"].map(String::from);
+        assert!(table.figure(&keys, &PlotSpec::default(), "t").is_none());
+    }
 
     #[test]
     fn a_grid_expands_to_every_combination_and_points_add_rows() {

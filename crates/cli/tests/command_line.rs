@@ -648,3 +648,32 @@ fn the_output_folder_removed_during_a_run_is_an_error_naming_the_log() {
     );
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn a_sweep_gives_the_same_table_on_one_and_on_two_threads_and_plots_it() {
+    let dir = scratch("sweep-jobs");
+    let sweep = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../sweeps/grub_payload.toml"
+    );
+    let mut tables = Vec::new();
+    for jobs in ["1", "2"] {
+        let out = dir.join(jobs);
+        let (code, stdout, err) = softctl(&[
+            "sweep",
+            sweep,
+            "--jobs",
+            jobs,
+            "-o",
+            &out.display().to_string(),
+        ]);
+        assert_eq!(code, 0, "{err}");
+        assert!(stdout.contains("plot: "), "{stdout}");
+        let png = std::fs::read(out.join("grub_payload.png")).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+        tables.push(std::fs::read_to_string(out.join("grub_payload.csv")).unwrap());
+    }
+    assert_eq!(tables[0], tables[1]);
+    assert_eq!(tables[0].lines().count(), 27, "a header and 26 points");
+    std::fs::remove_dir_all(dir).unwrap();
+}
