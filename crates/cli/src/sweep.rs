@@ -333,6 +333,35 @@ impl Sweep {
         })
     }
 
+    /// The table cells of point `i`'s swept keys (a value as TOML, a string bare; empty
+    /// for a key the point does not set).
+    pub fn cells(&self, i: usize) -> Vec<String> {
+        let p = &self.points[i];
+        self.keys
+            .iter()
+            .map(|k| {
+                p.overrides
+                    .iter()
+                    .find(|(pk, _)| pk == k)
+                    .map(|(_, v)| match v {
+                        toml::Value::String(s) => s.clone(),
+                        other => other.to_string(),
+                    })
+                    .unwrap_or_default()
+            })
+            .collect()
+    }
+
+    /// Point `i`'s overrides as `key=value` text (the value as TOML), as `--set` takes
+    /// them: what a worker elsewhere (a Ray task) needs to run the point.
+    pub fn override_texts(&self, i: usize) -> Vec<String> {
+        self.points[i]
+            .overrides
+            .iter()
+            .map(|(k, v)| format!("{k}={v}"))
+            .collect()
+    }
+
     /// Runs every point (logs into `out_dir` if the sweep logs) and returns the table.
     pub fn run(&self, out_dir: Option<&Path>, jobs: Option<usize>) -> Result<Table, SweepError> {
         // The base must load on its own; a point's overrides may still break it.
@@ -412,20 +441,9 @@ impl Sweep {
             .iter()
             .zip(rows_metrics)
             .enumerate()
-            .map(|(i, (p, r))| {
+            .map(|(i, (_, r))| {
                 let mut row = vec![i.to_string()];
-                for k in &self.keys {
-                    row.push(
-                        p.overrides
-                            .iter()
-                            .find(|(pk, _)| pk == k)
-                            .map(|(_, v)| match v {
-                                toml::Value::String(s) => s.clone(),
-                                other => other.to_string(),
-                            })
-                            .unwrap_or_default(),
-                    );
-                }
+                row.extend(self.cells(i));
                 match r {
                     Ok(m) => {
                         row.push("ok".into());

@@ -758,6 +758,28 @@ fn sweep_table(
     Ok((table.columns, table.rows))
 }
 
+/// A sweep's points for running elsewhere: `(base, keys, points)`, the base as the
+/// sweep names it (a shipped name, or a path resolved against the sweep file), and per
+/// point `(cells, overrides)`: its swept keys' table cells and its `key=value` texts.
+#[pyfunction]
+fn sweep_points(sweep: &str) -> PyResult<(String, Vec<String>, Vec<(Vec<String>, Vec<String>)>)> {
+    use softctl_cli::sweep::Sweep;
+    let parsed = if sweep.contains('\n') || sweep.contains('=') {
+        Sweep::parse(sweep, "<sweep>", std::path::Path::new(""))
+    } else {
+        Sweep::load(std::path::Path::new(sweep))
+    }
+    .map_err(|e| input_err(format!("sweep: {e}")))?;
+    let points = (0..parsed.points.len())
+        .map(|i| (parsed.cells(i), parsed.override_texts(i)))
+        .collect();
+    Ok((
+        parsed.base.display().to_string(),
+        parsed.keys.clone(),
+        points,
+    ))
+}
+
 /// The shipped scenarios as `[(name, summary)]`.
 #[pyfunction]
 fn scenarios() -> Vec<(String, String)> {
@@ -928,6 +950,7 @@ fn _softctl(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(controller, m)?)?;
     m.add_function(wrap_pyfunction!(read_log_file, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_table, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep_points, m)?)?;
     m.add_class::<Controller>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     let [error, input, kind, file] = errors(m.py())?;

@@ -24,6 +24,7 @@ from softctl._softctl import (
     run_many_scenarios,
     run_scenario,
     scenarios,
+    sweep_points,
     sweep_table,
     zoh,
 )
@@ -131,14 +132,27 @@ def read_log(path):
     return Log(read_log_file(os.fspath(path)))
 
 
-def sweep(sweep, jobs=None):
-    """Runs a sweep (a file or sweep TOML text, see ``sweeps/README.md``) in parallel in
-    Rust and returns its table: a pandas DataFrame if pandas is installed, else a dict
-    of columns (numpy float arrays for the metrics, lists of strings for ``point``'s
-    keys and ``status``)."""
+def sweep(sweep, jobs=None, executor="local", address=None):
+    """Runs a sweep (a file or sweep TOML text, see ``sweeps/README.md``) and returns its
+    table: a pandas DataFrame if pandas is installed, else a dict of columns (numpy float
+    arrays for the metrics, lists of strings for ``point``'s keys and ``status``).
+
+    ``executor="local"`` runs every point in parallel in Rust (``jobs`` threads, the GIL
+    released). ``executor="ray"`` runs each point as a Ray task calling this wheel (each
+    task runs the Rust closed loop; no Python in the inner loop), on the cluster at
+    ``address`` (``ray.init(address=...)``; ``None`` starts or joins a local one) unless
+    Ray is already initialised; install it with ``pip install softctl[ray]``. A point's
+    base must be a shipped scenario or a path every worker can read. Both executors give
+    the same table, row for row."""
     import os
 
-    columns, rows = sweep_table(os.fspath(sweep) if isinstance(sweep, os.PathLike) else sweep, jobs=jobs)
+    text = os.fspath(sweep) if isinstance(sweep, os.PathLike) else sweep
+    if executor == "local":
+        columns, rows = sweep_table(text, jobs=jobs)
+    elif executor == "ray":
+        columns, rows = _sweep_ray(text, address)
+    else:
+        raise InputError(f"executor must be \"local\" or \"ray\", got {executor!r}")
     status = columns.index("status")
     table = {}
     for k, name in enumerate(columns):
@@ -154,6 +168,43 @@ def sweep(sweep, jobs=None):
     except ImportError:
         return table
     return pandas.DataFrame(table)
+
+
+def _ray_point(base, overrides):
+    """One sweep point in a Ray worker: its status and metrics."""
+    import softctl
+
+    try:
+        r = softctl.run(base, log=False, overrides=overrides)
+    except softctl.Error as e:
+        return str(e), None
+    return "ok", list(r.metrics.items())
+
+
+def _sweep_ray(text, address):
+    try:
+        import ray
+    except ImportError as e:
+        raise ImportError("executor=\"ray\" needs Ray: pip install softctl[ray]") from e
+    base, keys, points = sweep_points(text)
+    if not ray.is_initialized():
+        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    task = ray.remote(_ray_point)
+    results = ray.get([task.remote(base, overrides) for _, overrides in points])
+    names = []
+    for status, metrics in results:
+        for name, _ in metrics or []:
+            if name not in names:
+                names.append(name)
+    rows = []
+    for i, ((cells, _), (status, metrics)) in enumerate(zip(points, results)):
+        values = dict(metrics or [])
+        row = [str(i), *cells, status]
+        for name in names:
+            v = values.get(name)
+            row.append("" if v is None or v != v else repr(float(v)))
+        rows.append(row)
+    return ["point", *keys, "status", *names], rows
 
 
 def run(scenario, log=True, overrides=None):
