@@ -761,8 +761,11 @@ fn sweep_table(
 /// A sweep's points for running elsewhere: `(base, keys, points)`, the base as the
 /// sweep names it (a shipped name, or a path resolved against the sweep file), and per
 /// point `(cells, overrides)`: its swept keys' table cells and its `key=value` texts.
+/// A point of [`sweep_points`]: its table cells and its `key=value` overrides.
+type PointTexts = (Vec<String>, Vec<String>);
+
 #[pyfunction]
-fn sweep_points(sweep: &str) -> PyResult<(String, Vec<String>, Vec<(Vec<String>, Vec<String>)>)> {
+fn sweep_points(sweep: &str) -> PyResult<(String, Vec<String>, Vec<PointTexts>)> {
     use softctl_cli::sweep::Sweep;
     let parsed = if sweep.contains('\n') || sweep.contains('=') {
         Sweep::parse(sweep, "<sweep>", std::path::Path::new(""))
