@@ -758,12 +758,12 @@ fn sweep_table(
     Ok((table.columns, table.rows))
 }
 
-/// A sweep's points for running elsewhere: `(base, keys, points)`, the base as the
-/// sweep names it (a shipped name, or a path resolved against the sweep file), and per
-/// point `(cells, overrides)`: its swept keys' table cells and its `key=value` texts.
 /// A point of [`sweep_points`]: its table cells and its `key=value` overrides.
 type PointTexts = (Vec<String>, Vec<String>);
 
+/// A sweep's points for running elsewhere: `(base, keys, points)`, the base as the
+/// sweep names it (a shipped name, or a path resolved against the sweep file), and per
+/// point `(cells, overrides)`: its swept keys' table cells and its `key=value` texts.
 #[pyfunction]
 fn sweep_points(sweep: &str) -> PyResult<(String, Vec<String>, Vec<PointTexts>)> {
     use softctl_cli::sweep::Sweep;
