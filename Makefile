@@ -64,7 +64,7 @@ python-tests:
 	  set -e; \
 	  [ -x $(VENV)/bin/python ] || python3 -m venv $(VENV); \
 	  $(VENV)/bin/python -m pip install --quiet --upgrade pip; \
-	  $(VENV)/bin/python -m pip install --quiet maturin numpy pytest mcap jsonschema "ray>=2.9"; \
+	  $(VENV)/bin/python -m pip install --quiet maturin numpy pytest mcap jsonschema "ray[tune]>=2.9"; \
 	  $(VENV)/bin/maturin build --release --manifest-path crates/py/Cargo.toml --out target/wheels --quiet; \
 	  $(VENV)/bin/python -m pip install --quiet --force-reinstall --no-deps target/wheels/softctl-*.whl; \
 	  $(VENV)/bin/python -m pytest -q tests/python; \
