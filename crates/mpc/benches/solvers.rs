@@ -5,7 +5,9 @@
 //! cycling through the recorded steps, for both solvers. The embedded solver warm-
 //! starts from the previous step as it would on the robot; Clarabel is an
 //! interior-point method and has no warm start, but reuses its factorisation
-//! structure (in-place updates).
+//! structure (in-place updates). Clarabel runs twice: as the reference the tests use
+//! (every entry stored, tolerances 1e-11) and as its users would set it up (only the
+//! true nonzeros, its default tolerances) — the fair baseline for the ratio.
 //!
 //! `cargo bench -p softctl-mpc --features clarabel`
 
@@ -83,6 +85,16 @@ fn bench_pair<
         ClarabelQp::new(),
     )
     .unwrap();
+    // Clarabel as its users would set it up: the true nonzeros, default tolerances.
+    let mut fair = Mpc::<NX, NU, NY, N, NZ, NM, ClarabelQp<NZ, NM>>::with_solver(
+        model,
+        weights,
+        limits,
+        scaling,
+        &settings,
+        ClarabelQp::with_clarabel_defaults(),
+    )
+    .unwrap();
     eprintln!(
         "{name}: constraints active in {:.0} % of the recorded steps",
         100.0 * share
@@ -102,6 +114,14 @@ fn bench_pair<
             let (x, u, s) = &steps[i % steps.len()];
             i += 1;
             black_box(cla.step(x, u, Preview::Sequence(s), Preview::Held(d)))
+        })
+    });
+    let mut i = 0;
+    g.bench_function("clarabel sparse, default tolerances", |b| {
+        b.iter(|| {
+            let (x, u, s) = &steps[i % steps.len()];
+            i += 1;
+            black_box(fair.step(x, u, Preview::Sequence(s), Preview::Held(d)))
         })
     });
     g.finish();

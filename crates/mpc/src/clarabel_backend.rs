@@ -3,10 +3,13 @@
 //!
 //! The QP becomes Clarabel's `min ½ zᵀPz + qᵀz, A z + s = b, s ≥ 0` with one
 //! non-negative row per finite bound (`z_i ≤ ub`, `−z_i ≤ −lb`, `a_r z ≤ bu`,
-//! `−a_r z ≤ −bl`). `P` (upper triangle of `H`) and the general rows keep a dense
-//! pattern, explicit zeros included, so the solver is built once and every later
-//! change is an in-place update: `update_q` / `update_b` each step, `update_P` /
-//! `update_A` after [`QpSolver::setup`]. In-place updates need `presolve_enable =
+//! `−a_r z ≤ −bl`). [`ClarabelQp::new`] keeps a dense pattern of `P` (upper triangle
+//! of `H`) and the general rows, explicit zeros included, so the solver is built once
+//! and every later change is an in-place update: `update_q` / `update_b` each step,
+//! `update_P` / `update_A` after [`QpSolver::setup`].
+//! [`ClarabelQp::with_clarabel_defaults`] stores only the true nonzeros and keeps
+//! Clarabel's default tolerances: the setup a Clarabel user would choose, for speed
+//! comparisons. In-place updates need `presolve_enable =
 //! false` and `input_sparse_dropzeros = false` (Clarabel refuses them otherwise);
 //! [`ClarabelQp::default_settings`] sets both and tightens the tolerances to 1e-10 so
 //! it can serve as the reference for the embedded solver. The solver is rebuilt only
@@ -27,9 +30,18 @@ use std::vec::Vec;
 /// Where one Clarabel row comes from: `(general?, index, upper side?)`.
 type RowSource = (bool, usize, bool);
 
+/// Stored matrix entries, `(row, column)`, column by column.
+type Pattern = Vec<(usize, usize)>;
+
 /// A [`QpSolver`] backed by Clarabel (see the module docs).
 pub struct ClarabelQp<const NZ: usize, const NM: usize> {
     settings: DefaultSettings<f64>,
+    /// Store only the nonzeros of `P` and `A` (else every entry, explicit zeros kept).
+    sparse: bool,
+    /// The stored entries: `P`'s `(row, column)` (upper triangle) and `A`'s `(Clarabel
+    /// row, column)`, column by column.
+    p_pattern: Pattern,
+    a_pattern: Pattern,
     solver: Option<DefaultSolver<f64>>,
     rows: Vec<RowSource>,
     rows_now: Vec<RowSource>,
@@ -71,11 +83,31 @@ impl<const NZ: usize, const NM: usize> ClarabelQp<NZ, NM> {
         Self::with_settings(Self::default_settings())
     }
 
+    /// Clarabel as its own users would set it up for this QP: only the true nonzeros of
+    /// `P` and `A` stored (a pattern change rebuilds the solver), Clarabel's default
+    /// tolerances; presolve off and zeros kept only because in-place updates need them.
+    /// The fair baseline for speed.
+    pub fn with_clarabel_defaults() -> Self {
+        let settings = DefaultSettingsBuilder::default()
+            .presolve_enable(false)
+            .input_sparse_dropzeros(false)
+            .verbose(false)
+            .build()
+            .expect("valid Clarabel settings");
+        ClarabelQp {
+            sparse: true,
+            ..Self::with_settings(settings)
+        }
+    }
+
     /// A backend with the given Clarabel settings. For in-place updates they must have
     /// `presolve_enable` and `input_sparse_dropzeros` off.
     pub fn with_settings(settings: DefaultSettings<f64>) -> Self {
         ClarabelQp {
             settings,
+            sparse: false,
+            p_pattern: Vec::new(),
+            a_pattern: Vec::new(),
             solver: None,
             rows: Vec::new(),
             rows_now: Vec::new(),
@@ -127,56 +159,72 @@ impl<const NZ: usize, const NM: usize> ClarabelQp<NZ, NM> {
         }
     }
 
-    /// Values of `P` (upper triangle, column by column) and of `A` in the order of
-    /// [`ClarabelQp::build`]'s pattern.
-    fn fill_values(&mut self, qp: &DenseQp<NZ, NM>) {
+    /// The entries to store, column by column: every entry of `P`'s upper triangle and
+    /// of `A`'s rows (dense), or only the nonzero ones (sparse).
+    fn patterns(&self, qp: &DenseQp<NZ, NM>) -> (Pattern, Pattern) {
         let n = qp.n;
-        self.p_nz.clear();
+        let keep = |v: f64| !self.sparse || v != 0.0;
+        let mut p = Vec::new();
+        let mut a = Vec::new();
         for j in 0..n {
             for i in 0..=j {
-                self.p_nz.push(qp.h[i][j]);
+                if keep(qp.h[i][j]) {
+                    p.push((i, j));
+                }
             }
-        }
-        self.a_nz.clear();
-        for j in 0..n {
-            for &(general, idx, upper) in &self.rows {
-                let sign = if upper { 1.0 } else { -1.0 };
-                if general {
-                    self.a_nz.push(sign * qp.a[idx][j]);
-                } else if idx == j {
-                    self.a_nz.push(sign);
+            for (row, &(general, idx, _)) in self.rows_now.iter().enumerate() {
+                let stored = if general {
+                    keep(qp.a[idx][j])
+                } else {
+                    idx == j
+                };
+                if stored {
+                    a.push((row, j));
                 }
             }
         }
+        (p, a)
+    }
+
+    /// Values of `P` and `A` at the stored pattern's entries, in its order.
+    fn fill_values(&mut self, qp: &DenseQp<NZ, NM>) {
+        self.p_nz.clear();
+        for &(i, j) in &self.p_pattern {
+            self.p_nz.push(qp.h[i][j]);
+        }
+        self.a_nz.clear();
+        for &(row, j) in &self.a_pattern {
+            let (general, idx, upper) = self.rows[row];
+            let sign = if upper { 1.0 } else { -1.0 };
+            self.a_nz
+                .push(if general { sign * qp.a[idx][j] } else { sign });
+        }
+    }
+
+    /// A CSC matrix of `pattern` (column by column) with `values`.
+    fn csc(rows: usize, cols: usize, pattern: &[(usize, usize)], values: &[f64]) -> CscMatrix<f64> {
+        let mut colptr = Vec::with_capacity(cols + 1);
+        let mut rowval = Vec::with_capacity(pattern.len());
+        colptr.push(0);
+        let mut k = 0;
+        for j in 0..cols {
+            while k < pattern.len() && pattern[k].1 == j {
+                rowval.push(pattern[k].0);
+                k += 1;
+            }
+            colptr.push(rowval.len());
+        }
+        CscMatrix::new(rows, cols, colptr, rowval, values.to_vec())
     }
 
     fn build(&mut self, qp: &DenseQp<NZ, NM>) -> Result<(), MpcError> {
         let n = qp.n;
+        (self.p_pattern, self.a_pattern) = self.patterns(qp);
         core::mem::swap(&mut self.rows, &mut self.rows_now);
         self.fill_values(qp);
-        let mut colptr = Vec::with_capacity(n + 1);
-        let mut rowval = Vec::new();
-        colptr.push(0);
-        for j in 0..n {
-            for i in 0..=j {
-                rowval.push(i);
-            }
-            colptr.push(rowval.len());
-        }
-        let p = CscMatrix::new(n, n, colptr, rowval, self.p_nz.clone());
+        let p = Self::csc(n, n, &self.p_pattern, &self.p_nz);
         let mrows = self.rows.len();
-        let mut colptr = Vec::with_capacity(n + 1);
-        let mut rowval = Vec::new();
-        colptr.push(0);
-        for j in 0..n {
-            for (row, &(general, idx, _)) in self.rows.iter().enumerate() {
-                if general || idx == j {
-                    rowval.push(row);
-                }
-            }
-            colptr.push(rowval.len());
-        }
-        let a = CscMatrix::new(mrows, n, colptr, rowval, self.a_nz.clone());
+        let a = Self::csc(mrows, n, &self.a_pattern, &self.a_nz);
         self.vectors(qp);
         let cones = [NonnegativeConeT(mrows)];
         let solver = DefaultSolver::new(&p, &self.q, &a, &self.b, &cones, self.settings.clone())
@@ -202,7 +250,12 @@ impl<const NZ: usize, const NM: usize> ClarabelQp<NZ, NM> {
 
     fn solve_inner(&mut self, qp: &DenseQp<NZ, NM>) -> Result<SolveInfo, MpcError> {
         self.finite_rows(qp);
-        if self.solver.is_none() || self.rows != self.rows_now {
+        // New matrices with another sparsity pattern cannot be updated in place.
+        let repattern = self.sparse && self.matrices_changed && {
+            let (p, a) = self.patterns(qp);
+            p != self.p_pattern || a != self.a_pattern
+        };
+        if self.solver.is_none() || self.rows != self.rows_now || repattern {
             self.build(qp)?;
         } else {
             if self.matrices_changed {
@@ -324,6 +377,69 @@ mod tests {
             assert!(r.max() < 1e-7, "{r:?}");
         }
         assert!(c.is_built());
+    }
+
+    #[test]
+    fn the_sparse_default_tolerance_setup_agrees_and_rebuilds_on_a_new_pattern() {
+        let mut rng = Rng(5);
+        let mut qp = random_qp::<8, 10>(&mut rng, 8, 10);
+        // Structural zeros, as a condensed MPC's rows have; each row's bounds then
+        // recentred on a point inside the box, so the problem stays feasible.
+        let recentre = |qp: &mut DenseQp<8, 10>| {
+            let mid: [f64; 8] = core::array::from_fn(|j| {
+                let (lo, hi) = (qp.lb[j], qp.ub[j]);
+                match (lo.is_finite(), hi.is_finite()) {
+                    (true, true) => 0.5 * (lo + hi),
+                    (true, false) => lo,
+                    (false, true) => hi,
+                    _ => 0.0,
+                }
+            });
+            for r in 0..10 {
+                let v: f64 = (0..8).map(|j| qp.a[r][j] * mid[j]).sum();
+                if qp.bl[r].is_finite() {
+                    qp.bl[r] = v - 1.0;
+                }
+                if qp.bu[r].is_finite() {
+                    qp.bu[r] = v + 1.0;
+                }
+            }
+        };
+        for r in 0..10 {
+            for j in 0..8 {
+                if (r + j) % 3 == 0 {
+                    qp.a[r][j] = 0.0;
+                }
+            }
+        }
+        recentre(&mut qp);
+        let mut c = ClarabelQp::<8, 10>::with_clarabel_defaults();
+        let mut e = ActiveSet::<8, 10>::default();
+        for round in 0..2 {
+            if round == 1 {
+                // A zero becomes a nonzero: another pattern, so the solver is rebuilt.
+                qp.a[0][0] = 0.7;
+                recentre(&mut qp);
+            }
+            c.setup(&qp).unwrap();
+            e.setup(&qp).unwrap();
+            for trial in 0..20 {
+                for i in 0..8 {
+                    qp.f[i] = rng.uniform(-3.0, 3.0);
+                }
+                assert_eq!(c.solve(&qp).status, SolveStatus::Optimal);
+                assert_eq!(e.solve(&qp).status, SolveStatus::Optimal);
+                for i in 0..8 {
+                    let d = (c.solution()[i] - e.solution()[i]).abs();
+                    // Clarabel's default tolerances (1e-8 relative gap).
+                    assert!(d < 1e-5, "round {round} trial {trial}: {d}");
+                }
+            }
+            let stored = c.a_pattern.len();
+            let general: usize = c.rows.iter().filter(|r| r.0).count();
+            // Stored entries: the bound rows' single 1s plus the rows' nonzeros only.
+            assert!(stored < c.rows.len() - general + general * 8, "{stored}");
+        }
     }
 
     use crate::coupling_torque::{joint_model, joint_output, tests as ct};
