@@ -795,14 +795,10 @@ impl ScenarioFile {
             for o in overrides {
                 apply_override(&mut table, o)?;
             }
-            toml::Value::Table(table)
-                .try_into::<Scenario>()
-                .map_err(|e| ScenarioError::Invalid {
-                    file: "<string>".into(),
-                    line: None,
-                    key: String::new(),
-                    message: format!("{} (with --set overrides)", e.message()),
-                })?
+            match toml::Value::Table(table).try_into::<Scenario>() {
+                Ok(s) => s,
+                Err(e) => return Err(override_error(text, overrides, &e)),
+            }
         };
         Ok(ScenarioFile {
             scenario,
@@ -920,6 +916,38 @@ fn line_at(text: &str, offset: usize) -> usize {
 }
 
 /// A parse or type error with its line and the key it is at.
+/// The error of a scenario that fails only with its overrides: the base text's own
+/// error (with its line) if the base is wrong, else the first override after which the
+/// scenario no longer reads, named by its key.
+fn override_error(text: &str, overrides: &[Override], e: &toml::de::Error) -> ScenarioError {
+    if let Err(base) = toml::from_str::<Scenario>(text) {
+        return toml_error(text, &base);
+    }
+    let mut table: toml::Table = match toml::from_str(text) {
+        Ok(t) => t,
+        Err(base) => return toml_error(text, &base),
+    };
+    for o in overrides {
+        if apply_override(&mut table, o).is_err() {
+            break;
+        }
+        if let Err(err) = toml::Value::Table(table.clone()).try_into::<Scenario>() {
+            return ScenarioError::Invalid {
+                file: "<string>".into(),
+                line: None,
+                key: o.key.clone(),
+                message: format!("{} (from --set): {}", o.value, err.message()),
+            };
+        }
+    }
+    ScenarioError::Invalid {
+        file: "<string>".into(),
+        line: None,
+        key: String::new(),
+        message: format!("{} (with --set overrides)", e.message()),
+    }
+}
+
 fn toml_error(text: &str, e: &toml::de::Error) -> ScenarioError {
     let (line, key) = match e.span() {
         Some(span) => (

@@ -677,3 +677,71 @@ fn a_sweep_gives_the_same_table_on_one_and_on_two_threads_and_plots_it() {
     assert_eq!(tables[0].lines().count(), 27, "a header and 26 points");
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// Every key `scenarios/README.md` documents, as a dotted path (array-of-table keys of
+/// `[[events]]` left out: `--set` addresses tables).
+fn documented_keys() -> Vec<String> {
+    let readme = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../scenarios/README.md"
+    ))
+    .unwrap();
+    let mut keys = Vec::new();
+    let mut section: Option<String> = None;
+    for line in readme.lines() {
+        if line.starts_with("## The shipped") {
+            break;
+        }
+        if line.starts_with("## Top level") {
+            section = Some(String::new());
+        } else if line.starts_with("## `[") || line.starts_with("### `[") {
+            let name = line.split('`').nth(1).unwrap().trim_matches(['[', ']']);
+            section = (name != "events").then(|| format!("{name}."));
+        } else if let (Some(s), Some(rest)) = (&section, line.strip_prefix("| `")) {
+            let key = rest.split('`').next().unwrap();
+            // `[controller]`'s table of kinds lists values, not keys.
+            if key
+                .chars()
+                .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_')
+                && !(s == "controller." && ["pid", "mpc", "nominal", "ilc"].contains(&key))
+            {
+                keys.push(format!("{s}{key}"));
+            }
+        }
+    }
+    keys
+}
+
+#[test]
+fn every_documented_key_given_a_wrong_type_or_a_non_finite_value_exits_two_naming_it() {
+    let keys = documented_keys();
+    assert!(keys.len() >= 55, "{keys:?}");
+    for base in [
+        "grub/default",
+        "king_louie/steps_nominal_0lb",
+        "carr/x_axis_mpc_single",
+    ] {
+        for key in &keys {
+            let mut values = vec!["[[[1]]]"];
+            // The CARR's late checks come after its identification: types only there.
+            if base != "carr/x_axis_mpc_single" {
+                values.extend(["nan", "-inf", "-1e308"]);
+            }
+            for v in values {
+                let set = format!("{key}={v}");
+                let (code, _, err) = softctl(&["check", base, "--set", &set]);
+                assert_eq!(code, 2, "{base} --set {set}: {err}");
+                // The key, or its section where the whole section does not apply
+                // (`controller.mrac` without MRAC); a payload in kg where the base gives
+                // lb is refused as two payloads.
+                let parts: Vec<&str> = key.split('.').collect();
+                let named = (parts.len().min(2)..=parts.len())
+                    .any(|n| err.contains(&parts[..n].join(".")));
+                assert!(
+                    (named || err.contains("not both")) && !err.contains("panicked"),
+                    "{base} --set {set}: {err}"
+                );
+            }
+        }
+    }
+}
