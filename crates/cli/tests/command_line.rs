@@ -713,7 +713,7 @@ fn documented_keys() -> Vec<String> {
 }
 
 #[test]
-fn every_documented_key_given_a_wrong_type_or_a_non_finite_value_exits_two_naming_it() {
+fn every_documented_key_given_a_wrong_type_or_a_non_finite_or_absurd_value_exits_two_naming_it() {
     let keys = documented_keys();
     assert!(keys.len() >= 55, "{keys:?}");
     for base in [
@@ -725,7 +725,7 @@ fn every_documented_key_given_a_wrong_type_or_a_non_finite_value_exits_two_namin
             let mut values = vec!["[[[1]]]"];
             // The CARR's late checks come after its identification: types only there.
             if base != "carr/x_axis_mpc_single" {
-                values.extend(["nan", "-inf", "-1e308"]);
+                values.extend(["nan", "-inf", "-1e308", "1e300"]);
             }
             for v in values {
                 let set = format!("{key}={v}");
@@ -735,8 +735,8 @@ fn every_documented_key_given_a_wrong_type_or_a_non_finite_value_exits_two_namin
                 // (`controller.mrac` without MRAC); a payload in kg where the base gives
                 // lb is refused as two payloads.
                 let parts: Vec<&str> = key.split('.').collect();
-                let named = (parts.len().min(2)..=parts.len())
-                    .any(|n| err.contains(&parts[..n].join(".")));
+                let named =
+                    (parts.len().min(2)..=parts.len()).any(|n| err.contains(&parts[..n].join(".")));
                 assert!(
                     (named || err.contains("not both")) && !err.contains("panicked"),
                     "{base} --set {set}: {err}"
@@ -744,4 +744,16 @@ fn every_documented_key_given_a_wrong_type_or_a_non_finite_value_exits_two_namin
             }
         }
     }
+}
+
+#[test]
+fn metrics_that_would_start_after_the_run_ends_are_refused() {
+    let (code, _, err) = softctl(&["check", "grub/default", "--set", "metrics.start_s=60"]);
+    assert_eq!(code, 2);
+    assert!(
+        err.contains("metrics.start_s: must be before the end of the run (60 s)"),
+        "{err}"
+    );
+    let (code, _, err) = softctl(&["check", "grub/default", "--set", "metrics.start_s=59.5"]);
+    assert_eq!(code, 0, "{err}");
 }

@@ -258,6 +258,7 @@ fn truth(file: &ScenarioFile) -> Check<Carr> {
 /// the models on the truth plant first where the scenario says so).
 pub fn prepare(file: &ScenarioFile) -> Result<Prepared, RunError> {
     let loc = |e: FieldError| RunError::from(file.locate(e));
+    super::upper_limits(file).map_err(loc)?;
     let s = &file.scenario;
     let c = &s.controller;
     let kind = c.kind;
@@ -319,11 +320,11 @@ pub fn prepare(file: &ScenarioFile) -> Result<Prepared, RunError> {
         Some(n) => n,
         None => experiment.wavelengths() + learning,
     };
-    let (_, ticks) = duration(file, wavelengths as f64 * wavelength, dt).map_err(loc)?;
+    let (length, ticks) = duration(file, wavelengths as f64 * wavelength, dt).map_err(loc)?;
     let noise =
         non_negative("noise.encoder_rad", s.noise.encoder_rad.unwrap_or(5e-4)).map_err(loc)?;
     let metrics_start = match s.metrics.start_s {
-        Some(t) => non_negative("metrics.start_s", t).map_err(loc)?,
+        Some(_) => super::metrics_start(file, length).map_err(loc)?,
         None => learning as f64 * wavelength,
     };
     // Controller keys that do not fit the kind.

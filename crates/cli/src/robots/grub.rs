@@ -339,6 +339,7 @@ fn pid_settings(file: &ScenarioFile, dt: f64, truth: &Grub) -> Check<GrubPidSett
 /// Checks the scenario and builds its plant, controller and reference.
 pub fn prepare(file: &ScenarioFile, depth: usize) -> Result<Prepared, RunError> {
     let loc = |e: FieldError| RunError::from(file.locate(e));
+    super::upper_limits(file).map_err(loc)?;
     let s = &file.scenario;
     let c = &s.controller;
     let plant = truth(file).map_err(loc)?;
@@ -368,10 +369,15 @@ pub fn prepare(file: &ScenarioFile, depth: usize) -> Result<Prepared, RunError> 
         loc(FieldError::new("controller", e.to_string()))
     };
     let stack = match c.kind {
-        ControllerKind::Pid => Stack::Pid(Box::new(
-            GrubPidStack::new(&pid_settings(file, dt, &plant).map_err(loc)?)
-                .map_err(stack_error)?,
-        )),
+        ControllerKind::Pid => Stack::Pid(Box::new({
+            unused(
+                !s.model.is_empty(),
+                "model",
+                "by the Grub's PID (it has no model)",
+            )
+            .map_err(loc)?;
+            GrubPidStack::new(&pid_settings(file, dt, &plant).map_err(loc)?).map_err(stack_error)?
+        })),
         ControllerKind::Mpc | ControllerKind::MracMpc | ControllerKind::MracInput => {
             unused(c.pid.is_some(), "controller.pid", "by MPC").map_err(loc)?;
             Stack::Mpc(Box::new(
@@ -388,10 +394,7 @@ pub fn prepare(file: &ScenarioFile, depth: usize) -> Result<Prepared, RunError> 
             )))
         }
     };
-    let metrics_start = match s.metrics.start_s {
-        Some(t) => non_negative("metrics.start_s", t).map_err(loc)?,
-        None => 0.0,
-    };
+    let metrics_start = super::metrics_start(file, length).map_err(loc)?;
     Ok(Prepared {
         plant,
         stack,

@@ -269,6 +269,7 @@ fn settings(
 /// Checks the scenario and builds its plant, controller and reference.
 pub fn prepare(file: &ScenarioFile, depth: usize) -> Result<Prepared, RunError> {
     let loc = |e: FieldError| RunError::from(file.locate(e));
+    super::upper_limits(file).map_err(loc)?;
     let s = &file.scenario;
     let kind = s.controller.kind;
     if !matches!(
@@ -312,10 +313,7 @@ pub fn prepare(file: &ScenarioFile, depth: usize) -> Result<Prepared, RunError> 
     let settings = settings(file, kind, dt, model_payload, depth)?;
     let stack = CtMpcStack::new(&settings, &x0, &u0)
         .map_err(|e| loc(FieldError::new("controller", e.to_string())))?;
-    let metrics_start = match s.metrics.start_s {
-        Some(t) => non_negative("metrics.start_s", t).map_err(loc)?,
-        None => 0.0,
-    };
+    let metrics_start = super::metrics_start(file, length).map_err(loc)?;
     let rad = deg_to_rad(angle);
     let pa = pressure * PA_PER_PSI;
     Ok(Prepared {

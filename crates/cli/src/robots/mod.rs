@@ -286,6 +286,116 @@ fn non_negative(key: &str, v: f64) -> Check<f64> {
     }
 }
 
+/// Upper limits of the scenario's numbers, one per key, checked in one place before a
+/// robot is built (lower limits, types and what a robot uses are checked where each
+/// key is read). Beyond them a value is not a setting but a typo, and it would end as
+/// an overflow, a NaN metric or a runtime error deep in a run. `(key, limit, unit and
+/// why)`; a key holding a list or a matrix limits every entry's magnitude.
+pub const UPPER_LIMITS: &[(&str, f64, &str)] = &[
+    ("duration_s", 1e6, "s (11.6 days)"),
+    ("rates.control_dt_s", 10.0, "s"),
+    ("rates.plant_dt_s", 1.0, "s"),
+    (
+        "plant.stiffness_nm_per_rad",
+        1e3,
+        "N·m/rad (80 times the arm's joints)",
+    ),
+    ("plant.link_mass_kg", 100.0, "kg"),
+    ("plant.regulator_tau_s", 10.0, "s"),
+    ("plant.linkage_stiffness_nm_per_rad", 1e5, "N·m/rad"),
+    ("plant.damping_nms_per_rad", 1e4, "N·m·s/rad"),
+    ("plant.footplate_inertia_kg_m2", 10.0, "kg·m²"),
+    ("plant.friction_nm", 1e3, "N·m"),
+    ("noise.angle_deg", 90.0, "deg (a sensor that says nothing)"),
+    ("noise.pressure_psi", 20.0, "psi (the valves' whole range)"),
+    ("noise.encoder_rad", 0.5, "rad"),
+    ("controller.mpc.q", 1e12, "(a weight)"),
+    ("controller.mpc.q_terminal", 1e12, "(a weight)"),
+    ("controller.mpc.r", 1e12, "(a weight)"),
+    ("controller.mpc.r_per_psi2", 1e12, "1/psi²"),
+    ("controller.mpc.r_delta_per_psi2", 1e12, "1/psi²"),
+    ("controller.mpc.du_max_psi", 1e3, "psi per tick"),
+    ("controller.mpc.soft_linear", 1e12, "(a weight)"),
+    ("controller.mpc.soft_quadratic", 1e12, "(a weight)"),
+    ("controller.mrac.alpha_per_s", 1e3, "1/s"),
+    ("controller.mrac.gamma", 1e6, "(an adaptation gain)"),
+    ("controller.mrac.sigma", 1e6, "(a leakage gain)"),
+    (
+        "controller.mrac.deadband_deg",
+        120.0,
+        "deg (the joint range)",
+    ),
+    ("controller.mrac.theta0", 1e12, "(a parameter)"),
+    ("controller.pid.kc_psi_per_rad", 1e6, "psi/rad"),
+    ("controller.pid.kc", 1e6, "(a gain)"),
+    ("controller.pid.ti_s", 1e6, "s"),
+    ("controller.pid.td_s", 1e6, "s"),
+    ("controller.pid.lambda_s", 1e6, "s"),
+    ("controller.ilc.gain", 1e6, "(a learning gain)"),
+    ("controller.rls.initial_inertia_kg_m2", 100.0, "kg·m²"),
+    ("controller.estimate.velocity_tau_s", 10.0, "s"),
+    (
+        "controller.estimate.disturbance_gain",
+        1.0,
+        "(a gain of 0–1)",
+    ),
+    ("reference.hold_s", 1e6, "s"),
+    ("reference.frequency_hz", 100.0, "Hz"),
+    ("metrics.start_s", 1e6, "s"),
+];
+
+/// `metrics.start_s`, checked to fall inside a run of `length` seconds (a later start
+/// would leave no tick to measure: every metric NaN).
+fn metrics_start(file: &ScenarioFile, length: f64) -> Check<f64> {
+    let Some(t) = file.scenario.metrics.start_s else {
+        return Ok(0.0);
+    };
+    let t = non_negative("metrics.start_s", t)?;
+    if t >= length {
+        return Err(FieldError::new(
+            "metrics.start_s",
+            format!("must be before the end of the run ({length} s), got {t} s"),
+        ));
+    }
+    Ok(t)
+}
+
+/// Checks every number of the scenario against [`UPPER_LIMITS`] (magnitudes).
+pub(super) fn upper_limits(file: &ScenarioFile) -> Check<()> {
+    let Ok(toml::Value::Table(table)) = toml::Value::try_from(&file.scenario) else {
+        return Ok(());
+    };
+    fn numbers(v: &toml::Value, out: &mut Vec<f64>) {
+        match v {
+            toml::Value::Float(f) => out.push(*f),
+            toml::Value::Integer(i) => out.push(*i as f64),
+            toml::Value::Array(a) => a.iter().for_each(|x| numbers(x, out)),
+            _ => {}
+        }
+    }
+    for (key, limit, unit) in UPPER_LIMITS {
+        let mut v = Some(&toml::Value::Table(table.clone()));
+        for part in key.split('.') {
+            v = v.and_then(|t| t.get(part));
+        }
+        let Some(v) = v else { continue };
+        let mut values = Vec::new();
+        numbers(v, &mut values);
+        if let Some(bad) = values.iter().find(|x| x.abs() > *limit) {
+            let limit = if *limit >= 1e4 {
+                format!("{limit:e}")
+            } else {
+                format!("{limit}")
+            };
+            return Err(FieldError::new(
+                *key,
+                format!("must be at most {limit} {unit} in magnitude, got {bad:e}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Heaviest payload any entry point accepts, kg (assumed: three times paper A's 3 lb
 /// maximum; beyond it the inflatable links would not hold it).
 pub const MAX_PAYLOAD_KG: f64 = 10.0;
