@@ -275,3 +275,41 @@ def test_a_sweep_gives_the_same_table_on_one_and_on_two_threads():
         else:
             assert list(a) == list(b)
     assert len(np.asarray(one["point"])) == 26
+
+
+def test_pid_is_the_isa_law_in_closed_form_saturates_and_holds_on_nan():
+    # PI on a constant error: u_k = Kc e + k Kc h / Ti e, exactly the discrete law.
+    kc, ti, h, e = 2.0, 0.5, 0.01, 0.3
+    pid = softctl.Pid(kc, ti, 0.0, h)
+    for k in range(50):
+        u, status = pid.step(e, 0.0)
+        assert status == "ok"
+        assert abs(u - (kc * e + k * kc * h / ti * e)) < 1e-12
+    # Limited output, and a NaN measurement holds the last output.
+    pid = softctl.Pid(100.0, float("inf"), 0.0, h, output_min=0.0, output_max=10.0)
+    u, status = pid.step(1.0, 0.0)
+    assert (u, status) == (10.0, "saturated")
+    held, status = pid.step(1.0, float("nan"))
+    assert (held, status) == (10.0, "held")
+    pid.reset()
+    pid.integral = 1.5
+    assert pid.integral == 1.5
+    u, _ = pid.step(0.0, 0.0)
+    assert u == 1.5
+
+
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        (dict(kc=1.0, ti=0.0, td=0.0, dt=0.01), "ti"),
+        (dict(kc=1.0, ti=1.0, td=-1.0, dt=0.01), "td"),
+        (dict(kc=1.0, ti=1.0, td=0.0, dt=0.0), "dt"),
+        (dict(kc=1.0, ti=1.0, td=0.0, dt=0.01, output_min=1.0, output_max=0.0), "output_min"),
+        (dict(kc=1.0, ti=1.0, td=0.0, dt=0.01, anti_windup="sometimes"), "anti_windup"),
+    ],
+)
+def test_pid_refuses_bad_settings_with_a_value_error_naming_them(kwargs, words):
+    with pytest.raises(ValueError, match=words):
+        softctl.Pid(**kwargs)
+    with pytest.raises(TypeError):
+        softctl.Pid("fast", 1.0, 0.0, 0.01)

@@ -758,6 +758,91 @@ fn sweep_table(
     Ok((table.columns, table.rows))
 }
 
+/// A discrete ISA PID (`softctl_adapt::pid`), the one paper B's baseline and the Grub's
+/// PID stack use: `u = K_c (e + (1/T_i)∫e + T_d de/dt)`, derivative filtered (`T_d/N`),
+/// on the measurement by default, output limited, back-calculation anti-windup.
+#[pyclass(module = "softctl._softctl")]
+struct Pid {
+    inner: softctl_adapt::pid::Pid,
+}
+
+#[pymethods]
+impl Pid {
+    #[new]
+    #[pyo3(signature = (kc, ti, td, dt, output_min = f64::NEG_INFINITY, output_max = f64::INFINITY,
+                        derivative_filter_n = 10.0, derivative_on_measurement = true,
+                        anti_windup = "back-calculation", tracking_time = None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        kc: f64,
+        ti: f64,
+        td: f64,
+        dt: f64,
+        output_min: f64,
+        output_max: f64,
+        derivative_filter_n: f64,
+        derivative_on_measurement: bool,
+        anti_windup: &str,
+        tracking_time: Option<f64>,
+    ) -> PyResult<Self> {
+        use softctl_adapt::pid::{AntiWindup, IsaGains, PidSettings};
+        let anti_windup = match anti_windup {
+            "none" => AntiWindup::None,
+            "conditional" => AntiWindup::Conditional,
+            "back-calculation" => AntiWindup::BackCalculation { tracking_time },
+            other => {
+                return Err(input_err(format!(
+                    "anti_windup must be \"none\", \"conditional\" or \"back-calculation\", got {other:?}"
+                )))
+            }
+        };
+        let settings = PidSettings {
+            gains: IsaGains { kc, ti, td },
+            dt,
+            derivative_filter_n,
+            derivative_on_measurement,
+            output_min,
+            output_max,
+            anti_windup,
+        };
+        let inner = softctl_adapt::pid::Pid::new(settings).map_err(|e| input_err(e.to_string()))?;
+        Ok(Pid { inner })
+    }
+
+    /// One step: the output for `setpoint` and `measurement`, and whether it was
+    /// `"ok"`, `"saturated"` or `"held"` (a NaN or infinite input holds the last output).
+    fn step(&mut self, setpoint: f64, measurement: f64) -> (f64, &'static str) {
+        use softctl_adapt::StepStatus;
+        let out = self.inner.step(setpoint, measurement);
+        let status = match out.status {
+            StepStatus::Ok => "ok",
+            StepStatus::Saturated => "saturated",
+            _ => "held",
+        };
+        (out.u, status)
+    }
+
+    /// Back to the state right after construction.
+    fn reset(&mut self) {
+        self.inner.reset();
+    }
+
+    /// The integral term, output units (settable, e.g. for a bumpless start).
+    #[getter]
+    fn integral(&self) -> f64 {
+        self.inner.integral()
+    }
+
+    #[setter]
+    fn set_integral(&mut self, value: f64) -> PyResult<()> {
+        if !value.is_finite() {
+            return Err(input_err(format!("integral must be finite, got {value}")));
+        }
+        self.inner.set_integral(value);
+        Ok(())
+    }
+}
+
 /// A point of [`sweep_points`]: its table cells and its `key=value` overrides.
 type PointTexts = (Vec<String>, Vec<String>);
 
@@ -954,6 +1039,7 @@ fn _softctl(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(read_log_file, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_table, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_points, m)?)?;
+    m.add_class::<Pid>()?;
     m.add_class::<Controller>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     let [error, input, kind, file] = errors(m.py())?;

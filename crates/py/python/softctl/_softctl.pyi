@@ -82,3 +82,22 @@ class ArgumentTypeError(Error, TypeError):
 
 class FileError(Error, OSError):
     """A file that cannot be read or written."""
+
+class Pid:
+    """A discrete ISA PID (paper B's baseline): u = Kc (e + 1/Ti ∫e + Td de/dt)."""
+    def __init__(
+        self,
+        kc: float,
+        ti: float,
+        td: float,
+        dt: float,
+        output_min: float = ...,
+        output_max: float = ...,
+        derivative_filter_n: float = 10.0,
+        derivative_on_measurement: bool = True,
+        anti_windup: str = "back-calculation",
+        tracking_time: Optional[float] = None,
+    ) -> None: ...
+    def step(self, setpoint: float, measurement: float) -> Tuple[float, str]: ...
+    def reset(self) -> None: ...
+    integral: float
