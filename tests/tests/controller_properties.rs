@@ -15,10 +15,10 @@ use softctl_adapt::stacks::carr::{
 use softctl_adapt::stacks::grub::{
     GrubMpcSettings, GrubMpcStack, GrubPidSettings, GrubPidStack, BASE_PRESSURE,
 };
-use softctl_adapt::stacks::king_louie::{holding_input, CtMpcSettings, CtMpcStack};
+use softctl_adapt::stacks::king_louie::{resting_state, CtMpcSettings, CtMpcStack};
 use softctl_adapt::{Controller, Reference};
 use softctl_plant::carr::{Carr, LengthScale, MUSCLES};
-use softctl_plant::king_louie::{KingLouie, JOINTS, STATES};
+use softctl_plant::king_louie::{KingLouie, JOINTS};
 use softctl_plant::pam_linear::PamLinear;
 use softctl_plant::units::PA_PER_PSI;
 use softctl_plant::Measured;
@@ -107,12 +107,7 @@ proptest! {
         path in prop_oneof![Just(None), Just(Some(OmegaPath::PredictionModel)), Just(Some(OmegaPath::Input))],
     ) {
         let arm = KingLouie::default();
-        let u0 = holding_input(&arm, &SVector::<f64, JOINTS>::zeros());
-        let mut x0 = SVector::<f64, STATES>::zeros();
-        for i in 0..JOINTS {
-            x0[2 * JOINTS + i] = u0[i];
-            x0[3 * JOINTS + i] = u0[JOINTS + i];
-        }
+        let (x0, u0) = resting_state(&arm, &SVector::<f64, JOINTS>::zeros());
         let settings = CtMpcSettings {
             mrac: path.map(|p| CtMpcSettings::paper_mrac(0.01, p, false)),
             ..CtMpcSettings::default()

@@ -14,11 +14,12 @@
 //! prints it. Where QEMU or the Cortex-M target is missing it says so and passes:
 //! `make firmware-tools` installs both.
 
-use softctl_adapt::stacks::king_louie::holding_input;
+use softctl_adapt::stacks::king_louie::resting_state;
+use softctl_cli::engine::{INPUT, MEASUREMENT};
 use softctl_cli::robots::AnyController;
 use softctl_cli::scenario::{GoalRow, ScenarioFile};
 use softctl_plant::carr::{Carr, LengthScale, MUSCLES};
-use softctl_plant::king_louie::{KingLouie, JOINTS, STATES};
+use softctl_plant::king_louie::{KingLouie, JOINTS};
 use softctl_plant::units::{deg_to_rad, KG_PER_LB};
 use softctl_plant::Measured;
 use std::fmt::Write as _;
@@ -123,9 +124,13 @@ fn goals(file: &ScenarioFile) -> Vec<Vec<f64>> {
 }
 
 /// Runs `file` on the host, replays its measurements through a fresh copy of its
-/// controller (the same code the run stepped), and writes the header, `config` and
-/// the measurements of the first `ticks` ticks.
-fn host_run(file: &ScenarioFile, ticks: usize, config: &[f64]) -> HostRun {
+/// controller (the same code the run stepped), and writes the header, the robot part
+/// `config` makes of the run, and the measurements of the first `ticks` ticks.
+fn host_run(
+    file: &ScenarioFile,
+    ticks: usize,
+    config: impl FnOnce(&softctl_cli::RunOutput) -> Vec<f64>,
+) -> HostRun {
     let options = softctl_cli::RunOptions {
         out_dir: None,
         no_log: true,
@@ -142,11 +147,11 @@ fn host_run(file: &ScenarioFile, ticks: usize, config: &[f64]) -> HostRun {
     let dt = controller.dt();
     let mut data = Vec::new();
     put(&mut data, &[dt, ticks as f64, ny as f64, nu as f64]);
-    put(&mut data, config);
+    put(&mut data, &config(&run));
     let mut inputs = Vec::with_capacity(ticks);
     let mut status = vec![0.0; controller.fields().len()];
     for k in 0..ticks {
-        let y = run.memory.row(1, k);
+        let y = run.memory.row(MEASUREMENT, k);
         assert_eq!(y.len(), ny);
         put(&mut data, y);
         let mut u = vec![0.0; nu];
@@ -155,7 +160,7 @@ fn host_run(file: &ScenarioFile, ticks: usize, config: &[f64]) -> HostRun {
         // saturation, which the controllers' own limits make a no-op).
         assert_eq!(
             u,
-            run.memory.row(3, k),
+            run.memory.row(INPUT, k),
             "tick {k}: replay differs from the run"
         );
         inputs.push(u);
@@ -170,7 +175,7 @@ fn grub_run(case: &Case) -> HostRun {
     config.extend(goals.iter().flatten());
     config.push(file.scenario.reference.hold_s.expect("steps"));
     config.push(file.scenario.model.inertia_kg_m2.unwrap_or(0.1));
-    host_run(&file, case.ticks, &config)
+    host_run(&file, case.ticks, |_| config)
 }
 
 fn king_louie_run(case: &Case) -> HostRun {
@@ -190,16 +195,10 @@ fn king_louie_run(case: &Case) -> HostRun {
     for (l, &j) in softctl_adapt::stacks::king_louie::LINKS.iter().enumerate() {
         q0[j] = goals[0][l];
     }
-    let u0 = holding_input(&truth, &q0);
-    let mut x0 = nalgebra::SVector::<f64, STATES>::zeros();
-    for i in 0..JOINTS {
-        x0[JOINTS + i] = q0[i];
-        x0[2 * JOINTS + i] = u0[i];
-        x0[3 * JOINTS + i] = u0[JOINTS + i];
-    }
+    let (x0, u0) = resting_state(&truth, &q0);
     config.extend(x0.iter());
     config.extend(u0.iter());
-    host_run(&file, case.ticks, &config)
+    host_run(&file, case.ticks, |_| config)
 }
 
 fn carr_run(case: &Case) -> HostRun {
@@ -219,27 +218,21 @@ fn carr_run(case: &Case) -> HostRun {
         &LengthScale::default(),
         &carr.measure(&x_op),
     );
-    // The models the run identified on the truth plant (the run reports them).
-    let run = softctl_cli::run(
-        &file,
-        &softctl_cli::RunOptions {
-            out_dir: None,
-            no_log: true,
-        },
-    )
-    .unwrap_or_else(|e| panic!("{e}"));
-    let p = |k: usize| {
-        run.metrics
-            .get(&format!("single_p{k}"))
-            .expect("model metrics")
-    };
-    let mut config = vec![ax, ay, fx, fy];
-    config.extend(length_op);
-    for _ in 0..MUSCLES {
-        config.extend([p(1), p(2), p(3)]);
-    }
-    config.extend([1.0, 20.0]);
-    host_run(&file, case.ticks, &config)
+    host_run(&file, case.ticks, |run| {
+        // The models the run identified on the truth plant (the run reports them).
+        let p = |k: usize| {
+            run.metrics
+                .get(&format!("single_p{k}"))
+                .expect("model metrics")
+        };
+        let mut config = vec![ax, ay, fx, fy];
+        config.extend(length_op);
+        for _ in 0..MUSCLES {
+            config.extend([p(1), p(2), p(3)]);
+        }
+        config.extend([1.0, 20.0]);
+        config
+    })
 }
 
 /// Builds the images of `bins` for `cpu` into `target/firmware/<cpu>`; the ELF paths.

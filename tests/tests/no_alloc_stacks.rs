@@ -18,11 +18,11 @@ use softctl_adapt::stacks::grub::{
     GrubMpcSettings, GrubMpcStack, GrubPidSettings, GrubPidStack, InertiaEstimateSettings,
     BASE_PRESSURE,
 };
-use softctl_adapt::stacks::king_louie::{holding_input, CtMpcSettings, CtMpcStack};
+use softctl_adapt::stacks::king_louie::{resting_state, CtMpcSettings, CtMpcStack};
 use softctl_adapt::{Controller, Reference, Telemetry as _};
 use softctl_plant::carr::{Carr, LengthScale, MUSCLES};
 use softctl_plant::grub::{Grub, GrubParams, PAPER_PAYLOAD_KG};
-use softctl_plant::king_louie::{KingLouie, JOINTS, STATES};
+use softctl_plant::king_louie::{KingLouie, JOINTS};
 use softctl_plant::pam_linear::PamLinear;
 use softctl_plant::{simulate_hold, Measured, Plant};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -139,13 +139,7 @@ fn the_shipped_king_louie_mrac_ct_mpc_stack_never_allocates() {
     let mut arm = KingLouie::default();
     arm.set_payload(1.0);
     let h = 0.01;
-    let q0 = SVector::<f64, JOINTS>::zeros();
-    let u0 = holding_input(&arm, &q0);
-    let mut x0 = SVector::<f64, STATES>::zeros();
-    for i in 0..JOINTS {
-        x0[2 * JOINTS + i] = u0[i];
-        x0[3 * JOINTS + i] = u0[JOINTS + i];
-    }
+    let (x0, u0) = resting_state(&arm, &SVector::<f64, JOINTS>::zeros());
     let mut stack = CtMpcStack::new(
         &CtMpcSettings {
             mrac: Some(CtMpcSettings::paper_mrac(h, OmegaPath::Input, false)),
@@ -271,13 +265,7 @@ fn nan_bursts_and_a_stuck_sensor_never_reach_an_actuator() {
     }
     // King Louie: the whole measurement NaN for a burst.
     let arm = KingLouie::default();
-    let q0 = SVector::<f64, JOINTS>::zeros();
-    let u0 = holding_input(&arm, &q0);
-    let mut x0 = SVector::<f64, STATES>::zeros();
-    for i in 0..JOINTS {
-        x0[2 * JOINTS + i] = u0[i];
-        x0[3 * JOINTS + i] = u0[JOINTS + i];
-    }
+    let (x0, u0) = resting_state(&arm, &SVector::<f64, JOINTS>::zeros());
     let y0 = arm.measure(&x0);
     let mut stack = CtMpcStack::new(
         &CtMpcSettings {

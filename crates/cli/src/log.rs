@@ -500,11 +500,9 @@ fn sound_records(bytes: &[u8]) -> (Vec<u8>, Option<String>) {
     }
 }
 
-/// The metadata records of the log at `path`, by name, read up to any damage.
-pub fn read_metadata(
-    path: impl AsRef<Path>,
-) -> Result<BTreeMap<String, BTreeMap<String, String>>, LogError> {
-    let path = path.as_ref();
+/// The sound records of the log at `path` ([`sound_records`]) and where it is damaged;
+/// a file that does not start as MCAP is an error.
+fn read_sound(path: &Path) -> Result<(Vec<u8>, Option<String>), LogError> {
     let bytes = std::fs::read(path).map_err(|source| LogError::Io {
         path: path.to_path_buf(),
         source,
@@ -515,7 +513,15 @@ pub fn read_metadata(
             source: mcap::McapError::BadMagic,
         });
     }
-    let (sound, _) = sound_records(&bytes);
+    Ok(sound_records(&bytes))
+}
+
+/// The metadata records of the log at `path`, by name, read up to any damage.
+pub fn read_metadata(
+    path: impl AsRef<Path>,
+) -> Result<BTreeMap<String, BTreeMap<String, String>>, LogError> {
+    let path = path.as_ref();
+    let (sound, _) = read_sound(path)?;
     let reader = mcap::read::LinearReader::new_with_options(
         &sound,
         mcap::read::Options::IgnoreEndMagic.into(),
@@ -542,17 +548,7 @@ pub fn read_metadata(
 /// not start as MCAP is an error.
 pub fn read_log(path: impl AsRef<Path>) -> Result<LogContents, LogError> {
     let path = path.as_ref();
-    let bytes = std::fs::read(path).map_err(|source| LogError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    if !bytes.starts_with(mcap::MAGIC) {
-        return Err(LogError::Mcap {
-            path: path.to_path_buf(),
-            source: mcap::McapError::BadMagic,
-        });
-    }
-    let (sound, damage) = sound_records(&bytes);
+    let (sound, damage) = read_sound(path)?;
     let stream =
         mcap::MessageStream::new_with_options(&sound, mcap::read::Options::IgnoreEndMagic.into())
             .map_err(|source| LogError::Mcap {

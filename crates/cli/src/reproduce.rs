@@ -956,10 +956,7 @@ fn rmse_per_wavelength(out: &RunOutput, axis: &str, period: f64) -> Vec<f64> {
     }
     s.chunks_exact(n)
         .zip(y.chunks_exact(n))
-        .map(|(s, y)| {
-            let sum: f64 = s.iter().zip(y).map(|(a, b)| (a - b) * (a - b)).sum();
-            (sum / n as f64).sqrt()
-        })
+        .map(|(s, y)| crate::metrics::rms_error(s, y))
         .collect()
 }
 

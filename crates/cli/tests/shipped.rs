@@ -425,9 +425,10 @@ fn the_3d_frames_are_the_plants_forward_kinematics() {
     std::fs::remove_dir_all(dir).unwrap();
 }
 
-#[test]
-fn payload_events_are_logged_as_foxglove_log_messages() {
-    let dir = std::env::temp_dir().join(format!("softctl-events-{}", std::process::id()));
+/// The messages on `topic` of 45 s of `grub/pick_place` (its payload attached at 20 s,
+/// removed at 40 s), as `(t, JSON)`, each checked to carry the schema `schema`.
+fn pick_place_messages(name: &str, topic: &str, schema: &str) -> Vec<(f64, serde_json::Value)> {
+    let dir = std::env::temp_dir().join(format!("softctl-{name}-{}", std::process::id()));
     let out = run(
         &load("grub/pick_place.toml", &["duration_s=45.0"]),
         &RunOptions {
@@ -437,52 +438,36 @@ fn payload_events_are_logged_as_foxglove_log_messages() {
     )
     .unwrap();
     let bytes = std::fs::read(out.log.as_ref().unwrap()).unwrap();
-    let events: Vec<(f64, String)> = mcap::MessageStream::new(&bytes)
+    let messages = mcap::MessageStream::new(&bytes)
         .unwrap()
         .map(|m| m.unwrap())
-        .filter(|m| m.channel.topic == "/events")
+        .filter(|m| m.channel.topic == topic)
         .map(|m| {
-            assert_eq!(m.channel.schema.as_ref().unwrap().name, "foxglove.Log");
-            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
-            (
-                m.log_time as f64 * 1e-9,
-                v["message"].as_str().unwrap().to_string(),
-            )
-        })
-        .collect();
-    assert_eq!(events.len(), 2, "{events:?}");
-    assert!((events[0].0 - 20.0).abs() < 1e-9 && events[0].1.contains("1.361 kg"));
-    assert!((events[1].0 - 40.0).abs() < 1e-9 && events[1].1 == "payload removed");
-    std::fs::remove_dir_all(dir).unwrap();
-}
-
-#[test]
-fn the_scene_draws_the_robot_once_and_the_payload_between_its_events() {
-    let dir = std::env::temp_dir().join(format!("softctl-scene-{}", std::process::id()));
-    let out = run(
-        &load("grub/pick_place.toml", &["duration_s=45.0"]),
-        &RunOptions {
-            out_dir: Some(dir.clone()),
-            no_log: false,
-        },
-    )
-    .unwrap();
-    let bytes = std::fs::read(out.log.as_ref().unwrap()).unwrap();
-    let scene: Vec<(f64, serde_json::Value)> = mcap::MessageStream::new(&bytes)
-        .unwrap()
-        .map(|m| m.unwrap())
-        .filter(|m| m.channel.topic == "/scene")
-        .map(|m| {
-            assert_eq!(
-                m.channel.schema.as_ref().unwrap().name,
-                "foxglove.SceneUpdate"
-            );
+            assert_eq!(m.channel.schema.as_ref().unwrap().name, schema);
             (
                 m.log_time as f64 * 1e-9,
                 serde_json::from_slice(&m.data).unwrap(),
             )
         })
         .collect();
+    std::fs::remove_dir_all(dir).unwrap();
+    messages
+}
+
+#[test]
+fn payload_events_are_logged_as_foxglove_log_messages() {
+    let events: Vec<(f64, String)> = pick_place_messages("events", "/events", "foxglove.Log")
+        .into_iter()
+        .map(|(t, v)| (t, v["message"].as_str().unwrap().to_string()))
+        .collect();
+    assert_eq!(events.len(), 2, "{events:?}");
+    assert!((events[0].0 - 20.0).abs() < 1e-9 && events[0].1.contains("1.361 kg"));
+    assert!((events[1].0 - 40.0).abs() < 1e-9 && events[1].1 == "payload removed");
+}
+
+#[test]
+fn the_scene_draws_the_robot_once_and_the_payload_between_its_events() {
+    let scene = pick_place_messages("scene", "/scene", "foxglove.SceneUpdate");
     let ids = |v: &serde_json::Value, k: &str| -> Vec<String> {
         v[k].as_array()
             .unwrap()
@@ -504,7 +489,6 @@ fn the_scene_draws_the_robot_once_and_the_payload_between_its_events() {
     assert_eq!(scene[1].1["entities"][0]["frame_id"], "grub_tip");
     assert!((scene[2].0 - 40.0).abs() < 1e-9);
     assert_eq!(ids(&scene[2].1, "deletions"), ["payload"]);
-    std::fs::remove_dir_all(dir).unwrap();
 }
 
 #[test]

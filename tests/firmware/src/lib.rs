@@ -25,6 +25,8 @@
 use core::fmt::Write;
 use cortex_m::peripheral::{syst::SystClkSource, SYST};
 use cortex_m_semihosting::{debug, hio};
+use nalgebra::SVector;
+use softctl_adapt::{Controller, Reference};
 
 /// Replay data: little-endian `f64`s, read in order.
 pub struct Data {
@@ -198,6 +200,88 @@ pub fn step_line(tick: usize, ticks: u32, u: &[f64]) {
             let _ = write!(out, " {:016x}", v.to_bits());
         }
         let _ = out.write_str("\n");
+    }
+}
+
+/// A replay's start: the clock running and calibrated, and the header `[dt, ticks, NY,
+/// NU]` read, its sizes checked against the controller's.
+pub struct Replay {
+    /// The instruction clock.
+    pub clock: Clock,
+    /// The replay data after the header: the controller's configuration, then the
+    /// measurements.
+    pub data: Data,
+    /// Control sample time, s.
+    pub dt: f64,
+    /// Ticks to replay.
+    pub ticks: usize,
+}
+
+impl Replay {
+    /// Starts SysTick, prints the calibration and reads the header of `bytes`, a
+    /// `robot` run with `ny` measurements and `nu` inputs.
+    pub fn begin(bytes: &'static [u8], robot: &str, ny: usize, nu: usize) -> Self {
+        let peripherals =
+            cortex_m::Peripherals::take().unwrap_or_else(|| fail(format_args!("no peripherals")));
+        let clock = Clock::start(peripherals.SYST);
+        calibrate(&clock);
+        let mut data = Data::new(bytes);
+        let dt = data.value();
+        let ticks = data.count();
+        if (data.count(), data.count()) != (ny, nu) {
+            fail(format_args!("replay data is not a {robot} run"));
+        }
+        Replay {
+            clock,
+            data,
+            dt,
+            ticks,
+        }
+    }
+
+    /// A list of at most `MAX` rows of `NR` goals (its length first), copied into
+    /// fixed storage: the rows and how many.
+    pub fn goals<const NR: usize, const MAX: usize>(&mut self) -> ([[f64; NR]; MAX], usize) {
+        let n = self.data.count();
+        if n == 0 || n > MAX {
+            fail(format_args!("{n} goal rows (1–{MAX})"));
+        }
+        let mut goals = [[0.0; NR]; MAX];
+        for g in goals.iter_mut().take(n) {
+            *g = self.data.array::<NR>();
+        }
+        (goals, n)
+    }
+
+    /// Steps `controller` on the measurements that follow (stack painted first),
+    /// prints each step's cost and inputs, and finishes: `static_bytes` is the
+    /// controller's own storage.
+    pub fn run<C, const NY: usize, const NU: usize, const NR: usize>(
+        mut self,
+        controller: &mut C,
+        reference: &dyn Reference<NR>,
+        static_bytes: usize,
+    ) -> !
+    where
+        C: Controller<NY, NU, NR>,
+    {
+        if self.data.remaining() != self.ticks * NY {
+            fail(format_args!(
+                "replay data holds {} values for {} ticks",
+                self.data.remaining(),
+                self.ticks
+            ));
+        }
+        let painted = Stack::paint();
+        for k in 0..self.ticks {
+            let y = SVector::<f64, NY>::from(self.data.array::<NY>());
+            let t = k as f64 * self.dt;
+            let start = self.clock.now();
+            let (u, _status) = controller.step(t, &y, reference);
+            let cost = self.clock.since(start);
+            step_line(k, cost, u.as_slice());
+        }
+        finish(&painted, static_bytes)
     }
 }
 

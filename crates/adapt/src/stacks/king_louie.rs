@@ -88,6 +88,22 @@ pub fn holding_input(arm: &KingLouie, q: &SVector<f64, JOINTS>) -> SVector<f64, 
     u
 }
 
+/// `arm` at rest at `q` with the chambers at [`holding_input`]'s pressures: the state
+/// `[q̇ = 0, q, p⁺, p⁻]` and those commands (where the runner starts the arm).
+pub fn resting_state(
+    arm: &KingLouie,
+    q: &SVector<f64, JOINTS>,
+) -> (SVector<f64, STATES>, SVector<f64, INPUTS>) {
+    let u = holding_input(arm, q);
+    let mut x = SVector::<f64, STATES>::zeros();
+    for i in 0..JOINTS {
+        x[JOINTS + i] = q[i];
+        x[2 * JOINTS + i] = u[i];
+        x[3 * JOINTS + i] = u[JOINTS + i];
+    }
+    (x, u)
+}
+
 /// MPC weights of one link (the same for all three).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LinkWeights {

@@ -84,7 +84,7 @@ use crate::scenario::{ControllerKind, FieldError, ReferenceKind, ScenarioFile, S
 use nalgebra::SVector;
 use softctl_adapt::regressor::{KING_LOUIE_LINKS, KING_LOUIE_PARAMS};
 use softctl_adapt::stacks::king_louie::{
-    holding_input, CtMpcSettings, CtMpcStack, KingLouieStatus, RegressorForm, CONTROL_HORIZON,
+    resting_state, CtMpcSettings, CtMpcStack, KingLouieStatus, RegressorForm, CONTROL_HORIZON,
     HORIZON, LINKS, NL,
 };
 use softctl_adapt::{Reference, Telemetry};
@@ -303,13 +303,7 @@ pub fn prepare(file: &ScenarioFile, depth: usize) -> Result<Prepared, RunError> 
     for (l, &j) in LINKS.iter().enumerate() {
         q0[j] = g0[l];
     }
-    let u0 = holding_input(&plant, &q0);
-    let mut x0 = SVector::<f64, STATES>::zeros();
-    for i in 0..JOINTS {
-        x0[JOINTS + i] = q0[i];
-        x0[2 * JOINTS + i] = u0[i];
-        x0[3 * JOINTS + i] = u0[JOINTS + i];
-    }
+    let (x0, u0) = resting_state(&plant, &q0);
     let settings = settings(file, kind, dt, model_payload, depth)?;
     let stack = CtMpcStack::new(&settings, &x0, &u0)
         .map_err(|e| loc(FieldError::new("controller", e.to_string())))?;

@@ -362,7 +362,7 @@ fn metrics_start(file: &ScenarioFile, length: f64) -> Check<f64> {
 
 /// Checks every number of the scenario against [`UPPER_LIMITS`] (magnitudes).
 pub(super) fn upper_limits(file: &ScenarioFile) -> Check<()> {
-    let Ok(toml::Value::Table(table)) = toml::Value::try_from(&file.scenario) else {
+    let Ok(root) = toml::Value::try_from(&file.scenario) else {
         return Ok(());
     };
     fn numbers(v: &toml::Value, out: &mut Vec<f64>) {
@@ -374,11 +374,9 @@ pub(super) fn upper_limits(file: &ScenarioFile) -> Check<()> {
         }
     }
     for (key, limit, unit) in UPPER_LIMITS {
-        let mut v = Some(&toml::Value::Table(table.clone()));
-        for part in key.split('.') {
-            v = v.and_then(|t| t.get(part));
-        }
-        let Some(v) = v else { continue };
+        let Some(v) = key.split('.').try_fold(&root, |t, part| t.get(part)) else {
+            continue;
+        };
         let mut values = Vec::new();
         numbers(v, &mut values);
         if let Some(bad) = values.iter().find(|x| x.abs() > *limit) {

@@ -7,11 +7,9 @@
 #![no_main]
 
 use cortex_m_rt::entry;
-use nalgebra::Vector2;
 use softctl_adapt::reference::Sine;
 use softctl_adapt::stacks::carr::{CarrSettings, CarrStack, MuscleControl, NU, NY};
-use softctl_adapt::Controller;
-use softctl_firmware::{calibrate, fail, finish, step_line, Clock, Data, Stack};
+use softctl_firmware::{fail, Replay};
 use softctl_plant::carr::{Carr, LengthScale, MUSCLES};
 use softctl_plant::pam_linear::PamLinear;
 
@@ -22,17 +20,8 @@ type Buffer = &'static mut [f64];
 
 #[entry]
 fn main() -> ! {
-    let peripherals =
-        cortex_m::Peripherals::take().unwrap_or_else(|| fail(format_args!("no peripherals")));
-    let clock = Clock::start(peripherals.SYST);
-    calibrate(&clock);
-
-    let mut data = Data::new(REPLAY);
-    let dt = data.value();
-    let ticks = data.count();
-    if (data.count(), data.count()) != (NY, NU) {
-        fail(format_args!("replay data is not a CARR run"));
-    }
+    let mut replay = Replay::begin(REPLAY, "CARR", NY, NU);
+    let data = &mut replay.data;
     let amplitude = data.array::<2>();
     let frequency = data.array::<2>();
     let length_op = data.array::<MUSCLES>();
@@ -41,32 +30,16 @@ fn main() -> ! {
         PamLinear { p1, p2, p3 }
     });
     let (q, r) = (data.value(), data.value());
-    if data.remaining() != ticks * NY {
-        fail(format_args!(
-            "replay data holds {} values for {ticks} ticks",
-            data.remaining()
-        ));
-    }
     let reference = Sine::new(amplitude, frequency);
     let settings = CarrSettings {
         carr: Carr::default(),
         scale: LengthScale::default(),
-        dt,
+        dt: replay.dt,
         length_op,
         control: MuscleControl::Mpc { models, q, r },
     };
     let stack: &'static mut CarrStack<Buffer> = cortex_m::singleton!(: CarrStack<Buffer> =
         CarrStack::new(&settings, None).unwrap_or_else(|e| fail(format_args!("{e}"))))
     .unwrap_or_else(|| fail(format_args!("built twice")));
-
-    let painted = Stack::paint();
-    for k in 0..ticks {
-        let y = Vector2::from(data.array::<NY>());
-        let t = k as f64 * dt;
-        let start = clock.now();
-        let (u, _status) = stack.step(t, &y, &reference);
-        let cost = clock.since(start);
-        step_line(k, cost, u.as_slice());
-    }
-    finish(&painted, core::mem::size_of::<CarrStack<Buffer>>())
+    replay.run(stack, &reference, core::mem::size_of::<CarrStack<Buffer>>())
 }
