@@ -55,6 +55,8 @@ pub struct Condensed<
     soft_linear: f64,
     soft_quadratic: f64,
     scaling: Scaling<NU, NY>,
+    /// Prediction horizon in use (`1 ≤ horizon ≤ N`, the capacity).
+    horizon: usize,
     nc: usize,
     /// Slack index (0-based among the slacks) of each output, `usize::MAX` if unbounded.
     slack_of: [usize; NY],
@@ -76,12 +78,14 @@ impl<
         const NM: usize,
     > Condensed<NX, NU, NY, N, NZ, NM>
 {
-    /// Condenses the problem with control horizon `nc` (`1 ≤ nc ≤ N`).
+    /// Condenses the problem over `horizon` steps (`1 ≤ horizon ≤ N`, the capacity)
+    /// with control horizon `nc` (`1 ≤ nc ≤ horizon`).
     pub fn new(
         model: &LinearModel<NX, NU, NY>,
         weights: &Weights<NU, NY>,
         limits: &Limits<NU, NY>,
         scaling: &Scaling<NU, NY>,
+        horizon: usize,
         nc: usize,
     ) -> Result<Self, MpcError> {
         const { assert!(N > 0 && NU > 0, "horizon and input count must be positive") };
@@ -101,6 +105,7 @@ impl<
             soft_linear: 0.0,
             soft_quadratic: 0.0,
             scaling: *scaling,
+            horizon,
             nc,
             slack_of: [usize::MAX; NY],
             ns: 0,
@@ -110,11 +115,11 @@ impl<
             y_free: [SVector::zeros(); N],
             qp: DenseQp::new(),
         };
-        c.set_all(model, weights, limits, scaling, nc)?;
+        c.set_all(model, weights, limits, scaling, horizon, nc)?;
         Ok(c)
     }
 
-    /// Replaces model, weights, limits, scaling and control horizon and rebuilds `H`
+    /// Replaces model, weights, limits, scaling and both horizons and rebuilds `H`
     /// and `A` in place. On error nothing usable is left: call again with valid data.
     pub fn set_all(
         &mut self,
@@ -122,9 +127,15 @@ impl<
         weights: &Weights<NU, NY>,
         limits: &Limits<NU, NY>,
         scaling: &Scaling<NU, NY>,
+        horizon: usize,
         nc: usize,
     ) -> Result<(), MpcError> {
-        if nc == 0 || nc > N {
+        if horizon == 0 || horizon > N {
+            return Err(MpcError::InvalidSetting(
+                "horizon must be between 1 and the horizon capacity N",
+            ));
+        }
+        if nc == 0 || nc > horizon {
             return Err(MpcError::InvalidSetting(
                 "control_horizon must be between 1 and the prediction horizon",
             ));
@@ -135,6 +146,7 @@ impl<
         scaling.validate()?;
         let (su, sy) = (&scaling.input, &scaling.output);
         self.scaling = *scaling;
+        self.horizon = horizon;
         self.nc = nc;
         // Weights and limits into solver units.
         let scale2 = |m: &SMatrix<f64, NU, NU>| {
@@ -169,7 +181,7 @@ impl<
         }
         self.m_rate = (nc - 1) * self.du_max.iter().filter(|d| d.is_finite()).count();
         let n = NU * nc + self.ns;
-        let m = self.m_rate + N * soft_rows_per_step;
+        let m = self.m_rate + horizon * soft_rows_per_step;
         if n > NZ {
             return Err(MpcError::DecisionCapacity {
                 needed: n,
@@ -197,7 +209,7 @@ impl<
         // Markov parameters and their running sums.
         let mut apb = self.b;
         let mut sum = SMatrix::<f64, NY, NU>::zeros();
-        for i in 0..N {
+        for i in 0..self.horizon {
             self.markov[i] = self.c * apb;
             sum += self.markov[i];
             self.markov_sum[i] = sum;
@@ -221,7 +233,7 @@ impl<
     }
 
     fn q_at(&self, kk: usize) -> &SMatrix<f64, NY, NY> {
-        if kk + 1 == N {
+        if kk + 1 == self.horizon {
             &self.q_terminal
         } else {
             &self.q
@@ -247,21 +259,21 @@ impl<
     /// instead of `O(N · N_u²)`. Each block's terms are still added in the order of
     /// `k`, so the result is the same to the last bit as summing block by block.
     fn build_output_hessian(&mut self) {
-        let nc = self.nc;
+        let (nc, nh) = (self.nc, self.horizon);
         let (q, qt) = (self.q, self.q_terminal);
         // Q G_p and Q_N G_p once (the same products every block would form).
         let mut qg = [SMatrix::<f64, NY, NU>::zeros(); N];
         let mut qtg = [SMatrix::<f64, NY, NU>::zeros(); N];
-        for p in 0..N {
+        for p in 0..nh {
             qg[p] = q * self.markov[p];
             qtg[p] = qt * self.markov[p];
         }
         // Free moves jj ≤ ii < nc − 1, lag d = ii − jj.
         for d in 0..nc.saturating_sub(1) {
             let mut sum = SMatrix::<f64, NU, NU>::zeros();
-            for p in 0..N - d {
+            for p in 0..nh - d {
                 // The block whose last (terminal) term is this p: ii = N − 1 − p.
-                let ii = N - 1 - p;
+                let ii = nh - 1 - p;
                 if ii >= d && ii + 1 < nc {
                     let blk = sum + self.markov[p + d].transpose() * qtg[p];
                     self.add_block(ii - d, ii, &blk);
@@ -271,13 +283,13 @@ impl<
         }
         // The last (held) move's column: Γ_{k+1, nc−1} = Σ_{i ≤ k−nc+1} G_i.
         let ii = nc - 1;
-        for p in 0..N - ii {
-            let w = if p + ii + 1 == N { &qt } else { &q };
+        for p in 0..nh - ii {
+            let w = if p + ii + 1 == nh { &qt } else { &q };
             qg[p] = w * self.markov_sum[p];
         }
         for jj in 0..nc {
             let mut blk = SMatrix::<f64, NU, NU>::zeros();
-            for p in 0..N - ii {
+            for p in 0..nh - ii {
                 let left = if jj == ii {
                     &self.markov_sum[p]
                 } else {
@@ -297,7 +309,11 @@ impl<
         self.build_output_hessian();
         for jj in 0..nc {
             let last = jj + 1 == nc;
-            let r_mult = if last { (N - nc + 1) as f64 } else { 1.0 };
+            let r_mult = if last {
+                (self.horizon - nc + 1) as f64
+            } else {
+                1.0
+            };
             let rd_mult = if last { 1.0 } else { 2.0 };
             for a in 0..NU {
                 for b in 0..NU {
@@ -356,7 +372,7 @@ impl<
             }
         }
         // Soft output rows (bounds set per step).
-        for kk in 0..N {
+        for kk in 0..self.horizon {
             for j in 0..NY {
                 for (finite, eps_sign) in [
                     (self.y_max[j].is_finite(), -1.0),
@@ -391,13 +407,13 @@ impl<
         let sy = self.scaling.output;
         // Free response.
         let mut x = *x0;
-        for kk in 0..N {
+        for kk in 0..self.horizon {
             x = self.a * x + disturbance(kk);
             self.y_free[kk] = self.c * x;
         }
         // Linear term.
         self.qp.f[..self.qp.n].fill(0.0);
-        for kk in 0..N {
+        for kk in 0..self.horizon {
             let e = self.q_at(kk) * (self.y_free[kk] - setpoint(kk).component_div(&sy));
             for jj in 0..nc.min(kk + 1) {
                 let fj = self.gamma(kk, jj).expect("jj ≤ kk").tr_mul(&e);
@@ -429,7 +445,7 @@ impl<
         }
         // Soft output rows.
         let mut r = self.m_rate;
-        for kk in 0..N {
+        for kk in 0..self.horizon {
             for j in 0..NY {
                 if self.y_max[j].is_finite() {
                     self.qp.bl[r] = f64::NEG_INFINITY;
@@ -448,6 +464,11 @@ impl<
     /// The QP as last built and updated.
     pub fn qp(&self) -> &DenseQp<NZ, NM> {
         &self.qp
+    }
+
+    /// Prediction horizon in use (`≤ N`).
+    pub fn horizon(&self) -> usize {
+        self.horizon
     }
 
     /// Control horizon `N_u`.
@@ -526,7 +547,7 @@ mod tests {
         c: &Condensed<NX, NU, NY, N, NZ, NM>,
     ) -> [[f64; NZ]; NZ] {
         let mut h = [[0.0; NZ]; NZ];
-        for kk in 0..N {
+        for kk in 0..c.horizon {
             let q = *c.q_at(kk);
             for ii in 0..c.nc.min(kk + 1) {
                 let qg = q * c.gamma(kk, ii).unwrap();
@@ -563,6 +584,7 @@ mod tests {
                 &weights,
                 &Limits::default(),
                 &Scaling::default(),
+                12,
                 nc,
             )
             .unwrap();

@@ -166,6 +166,7 @@ where
             weights,
             limits,
             scaling,
+            settings.horizon_for(N),
             settings.control_horizon_for(N),
         )?;
         solver.setup(&condensed.qp)?;
@@ -194,8 +195,9 @@ where
         scaling: &Scaling<NU, NY>,
         control_horizon: usize,
     ) -> Result<(), MpcError> {
+        let horizon = self.condensed.horizon();
         self.condensed
-            .set_all(model, weights, limits, scaling, control_horizon)?;
+            .set_all(model, weights, limits, scaling, horizon, control_horizon)?;
         self.solver.setup(&self.condensed.qp)
     }
 
@@ -348,6 +350,61 @@ mod tests {
             }
             assert_eq!(step.u, mpc.planned_input(0));
         }
+    }
+
+    /// A controller of horizon capacity 20 run with `horizon = 12` is the `N = 12`
+    /// controller to the last bit (QP, plan and inputs), with rate limits, a soft
+    /// output bound and the terminal weight all in play, and out-of-range horizons are
+    /// refused.
+    #[test]
+    fn a_shorter_horizon_in_a_larger_capacity_is_that_horizons_controller() {
+        let (model, weights, mut limits, d) = grub_problem(8_000.0);
+        limits.y_max = Vector1::new(0.3);
+        limits.soft_linear = 1e3;
+        limits.soft_quadratic = 1e4;
+        let short = MpcSettings {
+            horizon: Some(12),
+            ..settings(5)
+        };
+        let mut big = GrubTest::new(&model, &weights, &limits, &kpa(), &short).unwrap();
+        let mut exact: Mpc<4, 2, 1, 12, 41, 78> =
+            Mpc::new(&model, &weights, &limits, &kpa(), &settings(5)).unwrap();
+        assert_eq!(big.condensed().horizon(), 12);
+        let s20 = ramp();
+        let s12: [SVector<f64, 1>; 12] = core::array::from_fn(|k| s20[k] * 20.0);
+        let s20: [SVector<f64, 1>; N] = core::array::from_fn(|k| s20[k.min(11)] * 20.0);
+        let (mut x, mut u) = (Vector4::zeros(), Vector2::zeros());
+        for t in 0..60 {
+            let a = big.step(&x, &u, Preview::Sequence(&s20), Preview::Held(d));
+            let b = exact.step(&x, &u, Preview::Sequence(&s12), Preview::Held(d));
+            assert_eq!(a, b, "t {t}");
+            let (qa, qb) = (big.qp(), exact.qp());
+            assert_eq!((qa.n, qa.m), (qb.n, qb.m));
+            for i in 0..qa.n {
+                assert_eq!(qa.f[i].to_bits(), qb.f[i].to_bits());
+                for j in 0..qa.n {
+                    assert_eq!(qa.h[i][j].to_bits(), qb.h[i][j].to_bits());
+                }
+            }
+            for k in 1..=12 {
+                assert_eq!(big.predicted_output(k), exact.predicted_output(k));
+            }
+            x = model.a * x + model.b * a.u + d;
+            u = a.u;
+        }
+        for h in [0, 21] {
+            let bad = MpcSettings {
+                horizon: Some(h),
+                control_horizon: None,
+                ..MpcSettings::default()
+            };
+            assert!(GrubTest::new(&model, &weights, &limits, &kpa(), &bad).is_err());
+        }
+        let nc_past = MpcSettings {
+            horizon: Some(4),
+            ..settings(5)
+        };
+        assert!(GrubTest::new(&model, &weights, &limits, &kpa(), &nc_past).is_err());
     }
 
     /// Closed loop on the model itself with box and rate limits binding: every input

@@ -60,6 +60,11 @@ impl ActiveSetSettings {
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct MpcSettings {
+    /// Prediction horizon in use, `1 ≤ horizon ≤ N` where `N` is the controller
+    /// type's horizon capacity; `None` means `N`. One instantiation can then serve
+    /// every horizon up to its capacity (the Python bindings do so).
+    #[cfg_attr(feature = "serde", serde(default))]
+    pub horizon: Option<usize>,
     /// Control horizon `N_u` (1 ≤ `N_u` ≤ N): moves are free for the first `N_u`
     /// steps and held at `u_{N_u−1}` after. `None` means `N_u = N`.
     pub control_horizon: Option<usize>,
@@ -68,9 +73,15 @@ pub struct MpcSettings {
 }
 
 impl MpcSettings {
-    /// Checks the solver settings and that `1 ≤ N_u ≤ horizon`.
-    pub fn validate(&self, horizon: usize) -> Result<(), MpcError> {
+    /// Checks the solver settings and that `1 ≤ N_u ≤ horizon ≤ capacity`.
+    pub fn validate(&self, capacity: usize) -> Result<(), MpcError> {
         self.solver.validate()?;
+        let horizon = self.horizon_for(capacity);
+        if horizon == 0 || horizon > capacity {
+            return Err(MpcError::InvalidSetting(
+                "horizon must be between 1 and the horizon capacity N",
+            ));
+        }
         match self.control_horizon {
             Some(nc) if nc == 0 || nc > horizon => Err(MpcError::InvalidSetting(
                 "control_horizon must be between 1 and the prediction horizon",
@@ -79,9 +90,15 @@ impl MpcSettings {
         }
     }
 
-    /// `N_u` for a prediction horizon `horizon`.
-    pub fn control_horizon_for(&self, horizon: usize) -> usize {
-        self.control_horizon.unwrap_or(horizon)
+    /// The prediction horizon for a controller of horizon capacity `capacity`.
+    pub fn horizon_for(&self, capacity: usize) -> usize {
+        self.horizon.unwrap_or(capacity)
+    }
+
+    /// `N_u` for a controller of horizon capacity `capacity`.
+    pub fn control_horizon_for(&self, capacity: usize) -> usize {
+        self.control_horizon
+            .unwrap_or_else(|| self.horizon_for(capacity))
     }
 }
 

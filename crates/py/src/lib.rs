@@ -13,6 +13,8 @@ use softctl_plant::king_louie::KingLouie as KingLouieModel;
 use softctl_plant::units::rad_to_deg;
 use softctl_plant::{simulate_hold, ContinuousAffine, Plant};
 
+mod mpc;
+
 /// softctl's exceptions, one family: `Error`, with `InputError` (also a `ValueError`:
 /// a wrong argument or scenario, the message names it), `ArgumentTypeError` (also a
 /// `TypeError`) and `FileError` (also an `OSError`). Python classes with two bases,
@@ -1040,6 +1042,7 @@ fn _softctl(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sweep_table, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_points, m)?)?;
     m.add_class::<Pid>()?;
+    m.add_class::<mpc::py::PyMpc>()?;
     m.add_class::<Controller>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     let [error, input, kind, file] = errors(m.py())?;
