@@ -178,18 +178,34 @@ pub struct Swarm<const N: usize, const D: usize> {
     gbest: [f64; D],
     gbest_fit: f64,
     iteration: usize,
+    /// Particles in use (`1 ≤ n ≤ N`).
+    n: usize,
 }
 
 impl<const N: usize, const D: usize> Swarm<N, D> {
-    /// A swarm at its random initial positions, not yet evaluated.
+    /// A swarm of `N` particles at its random initial positions, not yet evaluated.
     pub fn new(settings: PsoSettings, bounds: Bounds<D>) -> Result<Self, AdaptError> {
+        Self::with_particles(settings, bounds, N)
+    }
+
+    /// A swarm of `n ≤ N` particles (`N` is then a capacity): the same swarm, to the
+    /// bit, as `Swarm<n, D>::new` (every random number is drawn per particle in use).
+    pub fn with_particles(
+        settings: PsoSettings,
+        bounds: Bounds<D>,
+        n: usize,
+    ) -> Result<Self, AdaptError> {
         settings.validate()?;
         bounds.validate()?;
-        require(N >= 1, "N", "at least one particle")?;
+        require(
+            n >= 1 && n <= N,
+            "particles",
+            "between 1 and the capacity N",
+        )?;
         let mut rng = Rng::new(settings.seed);
         let mut x = [[0.0; D]; N];
         let mut v = [[0.0; D]; N];
-        for i in 0..N {
+        for i in 0..n {
             for d in 0..D {
                 x[i][d] = rng.uniform_in(bounds.lo[d], bounds.hi[d]);
             }
@@ -212,6 +228,7 @@ impl<const N: usize, const D: usize> Swarm<N, D> {
             gbest: x[0],
             gbest_fit: f64::INFINITY,
             iteration: 0,
+            n,
         })
     }
 
@@ -230,14 +247,19 @@ impl<const N: usize, const D: usize> Swarm<N, D> {
         self.iteration >= self.settings.iterations
     }
 
-    /// Current positions.
-    pub fn positions(&self) -> &[[f64; D]; N] {
-        &self.x
+    /// Particles in use.
+    pub fn particles(&self) -> usize {
+        self.n
+    }
+
+    /// Current positions, one per particle in use.
+    pub fn positions(&self) -> &[[f64; D]] {
+        &self.x[..self.n]
     }
 
     /// Fitness of the current positions (`+∞` before the first step).
-    pub fn fitness(&self) -> &[f64; N] {
-        &self.fit
+    pub fn fitness(&self) -> &[f64] {
+        &self.fit[..self.n]
     }
 
     /// The best so far (`fitness = +∞` before the first step).
@@ -245,7 +267,7 @@ impl<const N: usize, const D: usize> Swarm<N, D> {
         PsoResult {
             best: self.gbest,
             fitness: self.gbest_fit,
-            evaluations: self.iteration * N,
+            evaluations: self.iteration * self.n,
             iterations: self.iteration,
         }
     }
@@ -253,7 +275,7 @@ impl<const N: usize, const D: usize> Swarm<N, D> {
     /// Eq 9–10 for every particle; all random numbers drawn here, in particle order.
     fn advance(&mut self) {
         let s = self.settings;
-        for i in 0..N {
+        for i in 0..self.n {
             for d in 0..D {
                 let r1 = self.rng.uniform();
                 let r2 = self.rng.uniform();
@@ -280,7 +302,7 @@ impl<const N: usize, const D: usize> Swarm<N, D> {
 
     /// Personal and global bests, reduced in particle order.
     fn update_bests(&mut self) {
-        for i in 0..N {
+        for i in 0..self.n {
             let f = if self.fit[i].is_nan() {
                 f64::INFINITY
             } else {
@@ -309,7 +331,7 @@ impl<const N: usize, const D: usize> Swarm<N, D> {
     /// order. Returns the best so far.
     pub fn step<F: FnMut(&[f64; D]) -> f64>(&mut self, mut fitness: F) -> PsoResult<D> {
         self.prepare();
-        for i in 0..N {
+        for i in 0..self.n {
             self.fit[i] = fitness(&self.x[i]);
         }
         self.update_bests();
@@ -322,9 +344,10 @@ impl<const N: usize, const D: usize> Swarm<N, D> {
     pub fn step_parallel<F: Fn(&[f64; D]) -> f64 + Sync>(&mut self, fitness: F) -> PsoResult<D> {
         use rayon::prelude::*;
         self.prepare();
-        self.x
+        let n = self.n;
+        self.x[..n]
             .par_iter()
-            .zip(self.fit.par_iter_mut())
+            .zip(self.fit[..n].par_iter_mut())
             .for_each(|(x, f)| *f = fitness(x));
         self.update_bests();
         self.best()
@@ -391,6 +414,35 @@ mod tests {
     use super::*;
 
     const SEEDS: [u64; 5] = [1, 2, 3, 4, 5];
+
+    /// 30 particles in a swarm of capacity 64 are `Swarm<30, 3>` to the bit, every
+    /// iteration, with random initial velocities and the clamp on (both draw numbers);
+    /// 0 and 65 particles are refused.
+    #[test]
+    fn fewer_particles_in_a_larger_capacity_are_that_swarm() {
+        let s = PsoSettings {
+            iterations: 40,
+            initial_velocity: 0.2,
+            velocity_clamp: Some(0.3),
+            seed: 9,
+            ..PsoSettings::default()
+        };
+        let bounds = Bounds::uniform(-5.0, 5.0);
+        let mut exact = Swarm::<30, 3>::new(s, bounds).unwrap();
+        let mut big = Swarm::<64, 3>::with_particles(s, bounds, 30).unwrap();
+        assert_eq!(big.particles(), 30);
+        while !exact.is_done() {
+            let a = exact.step(rastrigin);
+            let b = big.step(rastrigin);
+            assert_eq!(a, b);
+            assert_eq!(exact.positions(), big.positions());
+            assert_eq!(exact.fitness(), big.fitness());
+        }
+        assert!(big.is_done());
+        for n in [0, 65] {
+            assert!(Swarm::<64, 3>::with_particles(s, bounds, n).is_err());
+        }
+    }
 
     #[test]
     fn sphere_is_minimised_over_several_seeds() {
@@ -467,7 +519,7 @@ mod tests {
             ..PsoSettings::default()
         };
         let mut sw = Swarm::<20, 3>::new(s, b).unwrap();
-        let mut prev = *sw.positions();
+        let mut prev = sw.positions().to_vec();
         for _ in 0..20 {
             sw.step(|x: &[f64; 3]| -x[0] - x[1] + x[2]);
             for (i, x) in sw.positions().iter().enumerate() {
@@ -479,7 +531,7 @@ mod tests {
                     }
                 }
             }
-            prev = *sw.positions();
+            prev = sw.positions().to_vec();
         }
         // Linear objective: the optimum is the corner (1, 5, 2).
         let r = sw.best();
@@ -531,8 +583,14 @@ mod tests {
                 a.step(rastrigin);
                 p.step_parallel(rastrigin);
                 assert_eq!(
-                    a.positions().map(|x| x.map(f64::to_bits)),
-                    p.positions().map(|x| x.map(f64::to_bits))
+                    a.positions()
+                        .iter()
+                        .map(|x| x.map(f64::to_bits))
+                        .collect::<std::vec::Vec<_>>(),
+                    p.positions()
+                        .iter()
+                        .map(|x| x.map(f64::to_bits))
+                        .collect::<std::vec::Vec<_>>()
                 );
             }
             let (ra, rp) = (a.best(), p.best());

@@ -13,7 +13,9 @@ use softctl_plant::king_louie::KingLouie as KingLouieModel;
 use softctl_plant::units::rad_to_deg;
 use softctl_plant::{simulate_hold, ContinuousAffine, Plant};
 
+mod adapt;
 mod mpc;
+mod pso;
 
 /// softctl's exceptions, one family: `Error`, with `InputError` (also a `ValueError`:
 /// a wrong argument or scenario, the message names it), `ArgumentTypeError` (also a
@@ -255,6 +257,36 @@ impl Grub {
         Ok(affine_to_py(py, &self.model.paper_form(&x)))
     }
 
+    /// The state after `dt` s with `u` held: RK4 in substeps of at most 1 ms (the
+    /// shipped truth plants' step), the closed loop's plant step.
+    fn step<'py>(
+        &self,
+        py: Python<'py>,
+        x: Vec1<'py>,
+        u: Vec1<'py>,
+        dt: f64,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let (x, u) = (vector::<4>("x", &x)?, vector::<2>("u", &u)?);
+        let steps = plant_substeps(dt)?;
+        let x = simulate_hold(&self.model, 0.0, &x, &u, dt, steps);
+        if !x.iter().all(|v| v.is_finite()) {
+            return Err(input_err(
+                "x, u: the state left the model's range (it is not finite)",
+            ));
+        }
+        Ok(to_py1(py, &x))
+    }
+
+    /// The first-order model about `(x, u)`: `(A, B, d)` with
+    /// `ẋ ≈ A x + B u + d`, exact at `(x, u)` (central differences).
+    fn linearize<'py>(&self, py: Python<'py>, x: Vec1<'py>, u: Vec1<'py>) -> PyResult<Affine<'py>> {
+        let (x, u) = (vector::<4>("x", &x)?, vector::<2>("u", &u)?);
+        Ok(affine_to_py(
+            py,
+            &softctl_plant::linearize(&self.model, 0.0, &x, &u),
+        ))
+    }
+
     /// The state after `duration` s with `u` held, by `steps` RK4 steps.
     #[pyo3(signature = (x0, u, duration, steps = 1000))]
     fn simulate<'py>(
@@ -284,6 +316,14 @@ impl Grub {
         }
         Ok(to_py1(py, &x))
     }
+}
+
+/// Substeps of at most 1 ms for a plant `step` of `dt` s (finite, 0 < dt ≤ 60 s).
+fn plant_substeps(dt: f64) -> PyResult<usize> {
+    if !(dt.is_finite() && dt > 0.0 && dt <= 60.0) {
+        return Err(input_err(format!("dt must be in (0, 60] s, got {dt}")));
+    }
+    Ok((dt / 1e-3).ceil().max(1.0) as usize)
 }
 
 /// Largest RK4 step `Grub.simulate` takes, s (assumed: the stiffest mode, the ±120°
@@ -365,6 +405,36 @@ impl KingLouie {
     fn paper_form<'py>(&self, py: Python<'py>, x: Vec1<'py>) -> PyResult<Affine<'py>> {
         let x = vector::<16>("x", &x)?;
         Ok(affine_to_py(py, &self.model.paper_form(&x)))
+    }
+
+    /// The state after `dt` s with `u` held: RK4 in substeps of at most 1 ms (the
+    /// shipped truth plants' step), the closed loop's plant step.
+    fn step<'py>(
+        &self,
+        py: Python<'py>,
+        x: Vec1<'py>,
+        u: Vec1<'py>,
+        dt: f64,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let (x, u) = (vector::<16>("x", &x)?, vector::<8>("u", &u)?);
+        let steps = plant_substeps(dt)?;
+        let x = simulate_hold(&self.model, 0.0, &x, &u, dt, steps);
+        if !x.iter().all(|v| v.is_finite()) {
+            return Err(input_err(
+                "x, u: the state left the model's range (it is not finite)",
+            ));
+        }
+        Ok(to_py1(py, &x))
+    }
+
+    /// The first-order model about `(x, u)`: `(A, B, d)` with
+    /// `ẋ ≈ A x + B u + d`, exact at `(x, u)` (central differences).
+    fn linearize<'py>(&self, py: Python<'py>, x: Vec1<'py>, u: Vec1<'py>) -> PyResult<Affine<'py>> {
+        let (x, u) = (vector::<16>("x", &x)?, vector::<8>("u", &u)?);
+        Ok(affine_to_py(
+            py,
+            &softctl_plant::linearize(&self.model, 0.0, &x, &u),
+        ))
     }
 
     /// The arm as URDF text.
@@ -1043,6 +1113,11 @@ fn _softctl(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sweep_points, m)?)?;
     m.add_class::<Pid>()?;
     m.add_class::<mpc::py::PyMpc>()?;
+    m.add_class::<adapt::Mrac>()?;
+    m.add_class::<adapt::Rls>()?;
+    m.add_class::<adapt::Ilc>()?;
+    m.add_class::<pso::Pso>()?;
+    m.add_function(wrap_pyfunction!(pso::identify_pam, m)?)?;
     m.add_class::<Controller>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     let [error, input, kind, file] = errors(m.py())?;
