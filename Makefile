@@ -1,7 +1,7 @@
 # softctl — the two commands of the README.
 #   make run    the main job: a closed-loop run on the built-in default scenario
 #   make test   every test: fmt, clippy, Rust tests, the no_std build, the Python wheel
-.PHONY: run test rust-tests lint nostd python-tests bench firmware firmware-tools
+.PHONY: run test rust-tests lint nostd python-tests bench bench-python firmware firmware-tools
 
 EMBEDDED_TARGET ?= thumbv7em-none-eabihf
 NOSTD_CRATES := -p softctl-plant -p softctl-mpc -p softctl-adapt
@@ -64,9 +64,10 @@ python-tests:
 	  set -e; \
 	  [ -x $(VENV)/bin/python ] || python3 -m venv $(VENV); \
 	  $(VENV)/bin/python -m pip install --quiet --upgrade pip; \
-	  $(VENV)/bin/python -m pip install --quiet maturin numpy pytest mcap jsonschema "ray[tune]>=2.9"; \
+	  $(VENV)/bin/python -m pip install --quiet maturin numpy pytest mcap jsonschema mypy "ray[tune]>=2.9"; \
 	  $(VENV)/bin/maturin build --release --manifest-path crates/py/Cargo.toml --out target/wheels --quiet; \
 	  $(VENV)/bin/python -m pip install --quiet --force-reinstall --no-deps target/wheels/softctl-*.whl; \
+	  $(VENV)/bin/python -m mypy.stubtest softctl; \
 	  $(VENV)/bin/python -m pytest -q tests/python; \
 	else \
 	  echo "python-tests: no crates/py yet"; \
@@ -74,3 +75,7 @@ python-tests:
 
 bench:
 	cargo bench --workspace --all-features
+
+# Python's per-call overhead and run_many's scaling (needs the wheel: make python-tests).
+bench-python:
+	$(VENV)/bin/python benches/python_overhead.py

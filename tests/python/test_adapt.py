@@ -137,6 +137,22 @@ def test_pso_minimises_and_counts_its_evaluations():
     assert not np.array_equal(best, other)
 
 
+def test_a_rust_fitness_by_name_is_the_same_swarm_as_its_python_twin():
+    pso = softctl.Pso(np.tile([-3.0, 3.0], (4, 1)), swarm=25, iterations=60, seed=4, variant="constriction")
+
+    def sphere(x):
+        s = 0.0
+        for v in x:
+            s += v * v
+        return s
+
+    rust_x, rust_cost = pso.minimize("sphere")
+    py_x, py_cost = pso.minimize(sphere)
+    assert np.array_equal(rust_x, py_x) and rust_cost == py_cost
+    with pytest.raises(ValueError, match="sphere"):
+        pso.minimize("ackley")
+
+
 def test_pso_errors():
     pso = softctl.Pso([[0, 1]], swarm=5, iterations=3)
     with pytest.raises(ZeroDivisionError):

@@ -1,6 +1,7 @@
 """End-to-end tests of the softctl Python wheel against closed forms and the Rust core."""
 
 import math
+import pathlib
 
 import numpy as np
 import pytest
@@ -313,3 +314,28 @@ def test_pid_refuses_bad_settings_with_a_value_error_naming_them(kwargs, words):
         softctl.Pid(**kwargs)
     with pytest.raises(TypeError):
         softctl.Pid("fast", 1.0, 0.0, 0.01)
+
+
+def _cli():
+    """The `softctl` binary the Rust tests built (the newest of debug and release)."""
+    root = pathlib.Path(__file__).resolve().parents[2]
+    found = [p for p in (root / "target" / "debug" / "softctl", root / "target" / "release" / "softctl") if p.exists()]
+    if not found:
+        pytest.skip("no softctl binary built (run cargo test or cargo build first)")
+    return max(found, key=lambda p: p.stat().st_mtime)
+
+
+@pytest.mark.parametrize("name", ["grub/mrac_mpc", "king_louie/steps_nominal_3lb", "carr/x_axis_mpc_single"])
+def test_python_and_the_cli_give_the_same_metrics(name):
+    import json
+    import subprocess
+
+    out = subprocess.run(
+        [str(_cli()), "run", name, "--json", "--no-log", "--set", "duration_s=8"],
+        capture_output=True, text=True, check=True,
+    )
+    cli = json.loads(out.stdout.splitlines()[-1])["metrics"]
+    py = softctl.run(name, log=False, overrides=["duration_s=8"]).metrics
+    assert set(cli) == set(py)
+    for k, v in cli.items():
+        assert (v is None and (py[k] is None or py[k] != py[k])) or v == py[k], k

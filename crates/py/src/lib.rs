@@ -1,7 +1,8 @@
 //! The `softctl` Python module (`softctl._softctl`): pyo3 wrappers over the plant
-//! models and the closed-loop runner. No logic of its own beyond argument checking
-//! and numpy conversion; every error reaches Python as a `ValueError` or `TypeError`
-//! naming the argument, never as a panic.
+//! models, the closed-loop runner and the control laws (`mpc.rs`: `Mpc`; `adapt.rs`:
+//! `Mrac`, `Rls`, `Ilc`; `pso.rs`: `Pso`, `identify_pam`). No logic of its own beyond
+//! argument checking and numpy conversion; every error reaches Python as a
+//! `ValueError` or `TypeError` naming the argument, never as a panic.
 
 use nalgebra::{SMatrix, SVector};
 use numpy::ndarray::Array2;
@@ -658,6 +659,8 @@ struct Controller {
     inner: std::sync::Mutex<Box<dyn softctl_cli::robots::AnyController>>,
     robot: String,
     kind: String,
+    /// The last `step`'s Rust time (the controller's tick alone), s, as f64 bits.
+    step_time: std::sync::atomic::AtomicU64,
 }
 
 type Guard<'a> = std::sync::MutexGuard<'a, Box<dyn softctl_cli::robots::AnyController>>;
@@ -732,12 +735,22 @@ impl Controller {
         }
         let mut u = vec![0.0; nu];
         let mut status = vec![0.0; c.fields().len()];
+        let start = std::time::Instant::now();
         c.step(t, &y, r.as_deref(), &mut u, &mut status);
+        let elapsed = start.elapsed().as_secs_f64();
+        self.step_time
+            .store(elapsed.to_bits(), std::sync::atomic::Ordering::Relaxed);
         let d = pyo3::types::PyDict::new(py);
         for ((name, _), v) in c.fields().iter().zip(&status) {
             d.set_item(*name, *v)?;
         }
         Ok((PyArray1::from_vec(py, u), d))
+    }
+
+    /// The last `step`'s controller tick alone (without the argument conversion), s.
+    #[getter]
+    fn step_time_s(&self) -> f64 {
+        f64::from_bits(self.step_time.load(std::sync::atomic::Ordering::Relaxed))
     }
 
     /// Back to the state right after construction (θ included).
@@ -773,6 +786,7 @@ fn controller(
         inner: std::sync::Mutex::new(c),
         robot: file.scenario.robot.name().to_string(),
         kind: file.scenario.controller.kind.name().to_string(),
+        step_time: std::sync::atomic::AtomicU64::new(0),
     })
 }
 

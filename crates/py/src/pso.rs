@@ -23,8 +23,18 @@ const PARTICLES_MAX: usize = 1000;
 trait SwarmAny: Send + Sync {
     /// One swarm evaluation; stops at the first fitness error.
     fn step(&mut self, f: &mut dyn FnMut(&[f64]) -> PyResult<f64>) -> PyResult<()>;
+    /// Runs to the end on one of `softctl_adapt::pso::test_functions` (no Python).
+    fn run_named(&mut self, name: Named);
     fn is_done(&self) -> bool;
     fn best(&self) -> (Vec<f64>, f64, usize);
+}
+
+/// The Rust fitness functions `minimize` takes by name.
+#[derive(Clone, Copy)]
+enum Named {
+    Sphere,
+    Rosenbrock,
+    Rastrigin,
 }
 
 impl<const D: usize> SwarmAny for Swarm<PARTICLES_MAX, D> {
@@ -43,6 +53,17 @@ impl<const D: usize> SwarmAny for Swarm<PARTICLES_MAX, D> {
             }
         });
         error.map_or(Ok(()), Err)
+    }
+    fn run_named(&mut self, name: Named) {
+        use softctl_adapt::pso::test_functions::{rastrigin, rosenbrock, sphere};
+        let f: fn(&[f64; D]) -> f64 = match name {
+            Named::Sphere => sphere::<D>,
+            Named::Rosenbrock => rosenbrock::<D>,
+            Named::Rastrigin => rastrigin::<D>,
+        };
+        while !Swarm::is_done(self) {
+            Swarm::step(self, f);
+        }
     }
     fn is_done(&self) -> bool {
         Swarm::is_done(self)
@@ -139,14 +160,27 @@ impl Pso {
 
     /// Minimises `f` (an ndarray `(D,)` → float) from a fresh swarm: `(best_x, best_cost)`.
     /// A fitness that raises stops the search with its exception; NaN counts as +∞.
+    /// `f` may also name a Rust test function (`"sphere"`, `"rosenbrock"`,
+    /// `"rastrigin"`), which runs with the GIL released.
     fn minimize<'py>(
         &self,
         py: Python<'py>,
         f: &Bound<'py, PyAny>,
     ) -> PyResult<(Bound<'py, PyArray1<f64>>, f64)> {
-        if !f.is_callable() {
-            return Err(crate::type_err("f must be callable: ndarray -> float"));
-        }
+        let named = match f.extract::<String>() {
+            Ok(name) => Some(match name.as_str() {
+                "sphere" => Named::Sphere,
+                "rosenbrock" => Named::Rosenbrock,
+                "rastrigin" => Named::Rastrigin,
+                other => {
+                    return Err(input_err(format!(
+                        "f must be callable or one of \"sphere\", \"rosenbrock\", \"rastrigin\", got {other:?}"
+                    )))
+                }
+            }),
+            Err(_) if f.is_callable() => None,
+            Err(_) => return Err(crate::type_err("f must be callable: ndarray -> float")),
+        };
         let (lo, hi) = &self.bounds;
         macro_rules! swarm {
             ($($d:literal)*) => {
@@ -164,6 +198,13 @@ impl Pso {
             };
         }
         let mut swarm = swarm!(1 2 3 4 5 6 7 8);
+        if let Some(name) = named {
+            let (best, cost, _) = py.detach(|| {
+                swarm.run_named(name);
+                swarm.best()
+            });
+            return Ok((PyArray1::from_vec(py, best), cost));
+        }
         let mut fitness = |x: &[f64]| -> PyResult<f64> {
             let v = f.call1((PyArray1::from_slice(py, x),))?;
             v.extract::<f64>().map_err(|_| {

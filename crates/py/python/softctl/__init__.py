@@ -171,7 +171,7 @@ def sweep(sweep, jobs=None, executor="local", address=None):
         else:
             table[name] = np.array([float(c) if c else np.nan for c in cells])
     try:
-        import pandas
+        import pandas  # type: ignore[import-untyped,import-not-found,unused-ignore]
     except ImportError:
         return table
     return pandas.DataFrame(table)
