@@ -339,3 +339,42 @@ def test_python_and_the_cli_give_the_same_metrics(name):
     assert set(cli) == set(py)
     for k, v in cli.items():
         assert (v is None and (py[k] is None or py[k] != py[k])) or v == py[k], k
+
+
+def test_read_log_of_the_clis_log_gives_the_runs_channels(tmp_path):
+    import subprocess
+
+    path = tmp_path / "cli.mcap"
+    subprocess.run([str(_cli()), "run", "grub/mrac_mpc", "--set", "duration_s=6", "--out", str(path)],
+                   capture_output=True, check=True)
+    run = softctl.run("grub/mrac_mpc", log=False, overrides=["duration_s=6"])
+    log = softctl.read_log(path)
+    assert log.complete
+    for topic, fields in run.channels.items():
+        for f, v in fields.items():
+            np.testing.assert_array_equal(log.channels[topic][f], v, err_msg=f"{topic} {f}")
+
+
+def test_objects_are_safe_to_share_between_threads():
+    import threading
+
+    ctrl = softctl.controller("grub/mrac_mpc")
+    mpc = softctl.Mpc(np.eye(2) * 0.9, [0.0, 1.0], 1.0, 0.1, 10, -1.0, 1.0, c=[1.0, 0.0])
+    errors = []
+
+    def work():
+        try:
+            for k in range(300):
+                ctrl.step(0.05 * k, [0.0, 68948.0, 68948.0])
+                mpc.solve([0.1, 0.0], 0.2)
+        except Exception as e:  # noqa: BLE001 - any failure is the finding
+            errors.append(e)
+
+    threads = [threading.Thread(target=work) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == []
+    u, _ = ctrl.step(15.0, [0.0, 68948.0, 68948.0])
+    assert np.all(np.isfinite(u))
