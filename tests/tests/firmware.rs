@@ -134,6 +134,7 @@ fn host_run(
     let options = softctl_cli::RunOptions {
         out_dir: None,
         no_log: true,
+        live: None,
     };
     let run = softctl_cli::run(file, &options).unwrap_or_else(|e| panic!("{e}"));
     assert!(

@@ -287,6 +287,7 @@ fn main() {
         let options = RunOptions {
             out_dir: Some(dir.clone()),
             no_log: false,
+            live: None,
         };
         // One run first: CARR's identification is cached per process, as in a table.
         let first = softctl_cli::run(&file, &options).unwrap();

@@ -270,6 +270,8 @@ pub struct McapSink {
     /// The robot's drawing (`foxglove.SceneUpdate` on `/scene`).
     scene: Option<crate::scene::SceneFn>,
     scene_channel: Option<Channel>,
+    /// Where every message also goes (the live view), given to the log when it opens.
+    tap: Option<Box<dyn crate::log::Tap>>,
 }
 
 /// `foxglove.Log` in JSON Schema.
@@ -324,7 +326,14 @@ impl McapSink {
             last_payload: None,
             scene: None,
             scene_channel: None,
+            tap: None,
         }
+    }
+
+    /// Sends every channel and message to `tap` as well, and lets it pace the run.
+    pub fn with_tap(mut self, tap: Box<dyn crate::log::Tap>) -> Self {
+        self.tap = Some(tap);
+        self
     }
 
     /// Draws the robot on `/scene` (`foxglove.SceneUpdate`) when `scene` says so.
@@ -366,6 +375,9 @@ impl McapSink {
 impl Sink for McapSink {
     fn open(&mut self, topics: &[Topic]) -> Result<(), LogError> {
         let mut log = McapLog::create(&self.path)?;
+        if let Some(tap) = self.tap.take() {
+            log.set_tap(tap);
+        }
         for (name, entries) in &self.metadata {
             log.metadata(name, entries)?;
         }
@@ -406,6 +418,7 @@ impl Sink for McapSink {
         let Some(log) = self.log.as_mut() else {
             return Ok(());
         };
+        log.pace(t);
         for (c, r) in self.channels.iter().zip(rows) {
             log.write(*c, t, r)?;
         }

@@ -13,6 +13,7 @@
 pub mod engine;
 pub mod figures;
 pub mod identification;
+pub mod live;
 pub mod log;
 pub mod metrics;
 pub mod plot;

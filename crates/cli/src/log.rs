@@ -103,6 +103,20 @@ pub struct McapLog {
     failed: bool,
     channels: Vec<ChannelInfo>,
     buffer: String,
+    tap: Option<Box<dyn Tap>>,
+}
+
+/// A second destination for every channel and message a log writes (the live view,
+/// `crate::live`), in the log's order and with the log's bytes.
+pub trait Tap: Send {
+    /// A channel was added: index (in order, from 0), topic, schema name and JSON Schema.
+    fn channel(&mut self, topic: &str, schema_name: &str, schema: &str);
+    /// A message on channel `channel` at simulated time `t` (s).
+    fn message(&mut self, channel: usize, t: f64, data: &[u8]);
+    /// The run is about to write simulated time `t`: wait if the tap paces the run.
+    fn pace(&mut self, t: f64) {
+        let _ = t;
+    }
 }
 
 impl Drop for McapLog {
@@ -154,7 +168,20 @@ impl McapLog {
             failed: false,
             channels: Vec::new(),
             buffer: String::new(),
+            tap: None,
         })
+    }
+
+    /// Sends every channel added and message written from now on to `tap` as well.
+    pub fn set_tap(&mut self, tap: Box<dyn Tap>) {
+        self.tap = Some(tap);
+    }
+
+    /// Lets the tap, if any, pace the run before simulated time `t` is written.
+    pub fn pace(&mut self, t: f64) {
+        if let Some(tap) = self.tap.as_mut() {
+            tap.pace(t);
+        }
     }
 
     /// The writer, unless a write failed before.
@@ -231,10 +258,14 @@ impl McapLog {
         schema: &serde_json::Value,
         fields: Vec<String>,
     ) -> Result<Channel, LogError> {
+        let schema_text = schema.to_string();
         let r = self
             .writer()?
-            .add_schema(schema_name, "jsonschema", schema.to_string().as_bytes());
+            .add_schema(schema_name, "jsonschema", schema_text.as_bytes());
         let schema_id = self.check(r)?;
+        if let Some(tap) = self.tap.as_mut() {
+            tap.channel(topic, schema_name, &schema_text);
+        }
         let r = self
             .writer()?
             .add_channel(schema_id, topic, "json", &BTreeMap::new());
@@ -264,6 +295,9 @@ impl McapLog {
             publish_time: log_time,
         };
         info.sequence = info.sequence.wrapping_add(1);
+        if let Some(tap) = self.tap.as_mut() {
+            tap.message(channel.0, t, data);
+        }
         let r = self.writer()?.write_to_known_channel(&header, data);
         self.check(r)
     }

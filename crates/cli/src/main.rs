@@ -52,6 +52,16 @@ enum Command {
         /// Parallel runs (default: the number of cores).
         #[arg(long)]
         jobs: Option<usize>,
+        /// Serve the run's channels to the Foxglove app (Open connection, WebSocket)
+        /// while it goes, paced to real time; the log is written as usual.
+        #[arg(long)]
+        live: bool,
+        /// Port of the live view (`--live`; 0 picks a free one).
+        #[arg(long, default_value_t = 8765, requires = "live")]
+        port: u16,
+        /// Simulated seconds per wall second in the live view (`--live`).
+        #[arg(long, default_value_t = 1.0, requires = "live")]
+        speed: f64,
     },
     /// Checks scenario files without running them.
     Check {
@@ -156,6 +166,9 @@ fn main() -> ExitCode {
         json: false,
         no_log: false,
         jobs: None,
+        live: false,
+        port: 8765,
+        speed: 1.0,
     });
     match real_main(command) {
         Ok(()) => ExitCode::SUCCESS,
@@ -203,6 +216,9 @@ fn real_main(command: Command) -> Result<(), Failure> {
             json,
             no_log,
             jobs,
+            live,
+            port,
+            speed,
         } => {
             let default = files.is_empty();
             let sets = overrides(&set, seed)?;
@@ -220,7 +236,25 @@ fn real_main(command: Command) -> Result<(), Failure> {
             for s in &scenarios {
                 softctl_cli::check(s)?;
             }
-            let options = RunOptions { out_dir, no_log };
+            if live && (scenarios.len() > 1 || no_log) {
+                return Err(Failure(
+                    2,
+                    "--live serves one run's log as it is written: give one scenario, without --no-log"
+                        .into(),
+                ));
+            }
+            if live && !(speed.is_finite() && speed > 0.0) {
+                return Err(Failure(2, format!("--speed must be > 0, got {speed}")));
+            }
+            let options = RunOptions {
+                out_dir,
+                no_log,
+                live: live.then(|| softctl_cli::live::LiveOptions {
+                    port,
+                    speed,
+                    ..Default::default()
+                }),
+            };
             for s in &scenarios {
                 if let Some(p) = softctl_cli::robots::log_path_of(s, &options) {
                     prepare_log(&p)?;

@@ -662,6 +662,7 @@ pub fn reproduce(
     let options = RunOptions {
         out_dir: None,
         no_log: log_dir.is_none(),
+        live: None,
     };
     let outputs = run_many(&files, &options, jobs, &|done, _| progress(done, total));
     let mut runs: BTreeMap<Job, RunOutput> = BTreeMap::new();

@@ -401,6 +401,7 @@ impl Sweep {
         let options = RunOptions {
             out_dir: out_dir.map(Path::to_path_buf),
             no_log: !self.file.log,
+            live: None,
         };
         let jobs = jobs
             .or(self.file.jobs)

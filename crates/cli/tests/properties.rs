@@ -68,6 +68,7 @@ fn log_bytes() -> &'static [u8] {
             &softctl_cli::RunOptions {
                 out_dir: Some(dir.clone()),
                 no_log: false,
+                live: None,
             },
         )
         .unwrap();

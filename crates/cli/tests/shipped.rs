@@ -37,6 +37,7 @@ fn every_shipped_scenario_round_trips_runs_and_logs() {
             &RunOptions {
                 out_dir: Some(dir.clone()),
                 no_log: false,
+                live: None,
             },
         )
         .unwrap_or_else(|e| panic!("{path}: {e}"));
@@ -62,6 +63,7 @@ fn figures(name: &str, expected: &[(&str, f64, usize)]) {
         &RunOptions {
             out_dir: None,
             no_log: true,
+            live: None,
         },
     )
     .unwrap_or_else(|e| panic!("{name}: {e}"));
@@ -113,6 +115,7 @@ fn the_rls_inertia_ends_within_four_percent_over_five_seeds() {
             &RunOptions {
                 out_dir: None,
                 no_log: true,
+                live: None,
             },
         )
         .unwrap();
@@ -255,6 +258,7 @@ hold_s = 4.0
         &RunOptions {
             out_dir: None,
             no_log: true,
+            live: None,
         },
     )
     .unwrap();
@@ -321,6 +325,7 @@ theta_out = {:?}
     let options = RunOptions {
         out_dir: None,
         no_log: false,
+        live: None,
     };
     let first = run(&ScenarioFile::parse(&text(""), &[]).unwrap(), &options).unwrap();
     assert!(first.theta[0].iter().any(|v| *v != 0.0));
@@ -378,6 +383,7 @@ fn the_3d_frames_are_the_plants_forward_kinematics() {
     let options = RunOptions {
         out_dir: Some(dir.clone()),
         no_log: false,
+        live: None,
     };
     // King Louie: every link's pose each tick equals the chain's forward kinematics.
     let out = run(
@@ -434,6 +440,7 @@ fn pick_place_messages(name: &str, topic: &str, schema: &str) -> Vec<(f64, serde
         &RunOptions {
             out_dir: Some(dir.clone()),
             no_log: false,
+            live: None,
         },
     )
     .unwrap();
@@ -517,6 +524,7 @@ hold_s = 2.0
         &RunOptions {
             out_dir: None,
             no_log: true,
+            live: None,
         },
     )
     .unwrap();

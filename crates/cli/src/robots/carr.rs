@@ -588,21 +588,28 @@ pub fn run(
         }
         Some(update(t, entities, &[]))
     });
-    let (memory, _) = sink_and_run(file, &inputs, Some((frames, scene)), &log, &mut |sink| {
-        let out = engine::run(
-            &mut plant,
-            x0,
-            timing,
-            &mut sensor,
-            stack.as_mut(),
-            &reference,
-            &[],
-            &topics,
-            sink,
-            progress,
-        )?;
-        Ok(out.solver_failures)
-    })?;
+    let (memory, _) = sink_and_run(
+        file,
+        options,
+        &inputs,
+        Some((frames, scene)),
+        &log,
+        &mut |sink| {
+            let out = engine::run(
+                &mut plant,
+                x0,
+                timing,
+                &mut sensor,
+                stack.as_mut(),
+                &reference,
+                &[],
+                &topics,
+                sink,
+                progress,
+            )?;
+            Ok(out.solver_failures)
+        },
+    )?;
     Ok(RunOutput {
         name: file.name().to_string(),
         robot: file.scenario.robot,

@@ -536,35 +536,42 @@ pub fn run(
     )] });
     let scene =
         crate::scene::with_payload(vec![("grub_link".into(), "link".into(), link)], "grub_tip");
-    let (memory, _) = sink_and_run(file, &inputs, Some((frames, scene)), &log, &mut |sink| {
-        let out = match &mut stack {
-            Stack::Pid(c) => engine::run(
-                &mut plant,
-                x0,
-                timing,
-                &mut sensor,
-                c.as_mut(),
-                &reference,
-                &events,
-                &topics,
-                sink,
-                progress,
-            )?,
-            Stack::Mpc(c) => engine::run(
-                &mut plant,
-                x0,
-                timing,
-                &mut sensor,
-                c.as_mut(),
-                &reference,
-                &events,
-                &topics,
-                sink,
-                progress,
-            )?,
-        };
-        Ok(out.solver_failures)
-    })?;
+    let (memory, _) = sink_and_run(
+        file,
+        options,
+        &inputs,
+        Some((frames, scene)),
+        &log,
+        &mut |sink| {
+            let out = match &mut stack {
+                Stack::Pid(c) => engine::run(
+                    &mut plant,
+                    x0,
+                    timing,
+                    &mut sensor,
+                    c.as_mut(),
+                    &reference,
+                    &events,
+                    &topics,
+                    sink,
+                    progress,
+                )?,
+                Stack::Mpc(c) => engine::run(
+                    &mut plant,
+                    x0,
+                    timing,
+                    &mut sensor,
+                    c.as_mut(),
+                    &reference,
+                    &events,
+                    &topics,
+                    sink,
+                    progress,
+                )?,
+            };
+            Ok(out.solver_failures)
+        },
+    )?;
     let theta = match &stack {
         Stack::Mpc(c) => c.mrac().map(|m| *m.theta()),
         Stack::Pid(_) => None,

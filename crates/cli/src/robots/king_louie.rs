@@ -479,21 +479,28 @@ pub fn run(
         ));
     }
     let scene = crate::scene::with_payload(bodies, "gripper");
-    let (memory, _) = sink_and_run(file, &inputs, Some((frames, scene)), &log, &mut |sink| {
-        let out = engine::run(
-            &mut plant,
-            x0,
-            timing,
-            &mut sensor,
-            stack.as_mut(),
-            &reference,
-            &events,
-            &topics,
-            sink,
-            progress,
-        )?;
-        Ok(out.solver_failures)
-    })?;
+    let (memory, _) = sink_and_run(
+        file,
+        options,
+        &inputs,
+        Some((frames, scene)),
+        &log,
+        &mut |sink| {
+            let out = engine::run(
+                &mut plant,
+                x0,
+                timing,
+                &mut sensor,
+                stack.as_mut(),
+                &reference,
+                &events,
+                &topics,
+                sink,
+                progress,
+            )?;
+            Ok(out.solver_failures)
+        },
+    )?;
     let theta = stack.theta();
     if mrac {
         write_theta(file, options, &theta)?;

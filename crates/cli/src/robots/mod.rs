@@ -27,6 +27,8 @@ pub struct RunOptions {
     pub out_dir: Option<PathBuf>,
     /// Write no log, whatever the scenario says.
     pub no_log: bool,
+    /// Serve the log's channels live to the Foxglove app while the run goes.
+    pub live: Option<crate::live::LiveOptions>,
 }
 
 /// Why a run failed.
@@ -211,6 +213,7 @@ fn run_metadata(
 /// URDF attached.
 fn sink_and_run(
     file: &ScenarioFile,
+    options: &RunOptions,
     inputs: &crate::metrics::MetricsInputs,
     frames: Option<(crate::engine::FrameFn, crate::scene::SceneFn)>,
     log: &Option<PathBuf>,
@@ -241,6 +244,14 @@ fn sink_and_run(
                         urdf.into_bytes(),
                     );
                 }
+            }
+            if let Some(live) = &options.live {
+                let live = crate::live::Live::start(live).map_err(RunError::Runtime)?;
+                eprintln!(
+                    "live: ws://127.0.0.1:{} (Foxglove: Open connection…)",
+                    live.port()
+                );
+                mcap = mcap.with_tap(Box::new(live));
             }
             let mut tee = crate::engine::Tee(&mut memory, &mut mcap);
             body(&mut tee)?
