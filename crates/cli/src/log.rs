@@ -418,6 +418,8 @@ pub struct LogContents {
     pub messages: usize,
     /// Why reading stopped before the end of the file (`None`: it read to the end).
     pub damage: Option<String>,
+    /// The metadata records, by name (those before the damage).
+    pub metadata: BTreeMap<String, BTreeMap<String, String>>,
 }
 
 /// The records of `bytes` a reader of softctl's logs needs, copied, up to the first
@@ -556,8 +558,16 @@ pub fn read_metadata(
 ) -> Result<BTreeMap<String, BTreeMap<String, String>>, LogError> {
     let path = path.as_ref();
     let (sound, _) = read_sound(path)?;
+    metadata_of(path, &sound)
+}
+
+/// The metadata records of checked log bytes (chunks are skipped, not decompressed).
+fn metadata_of(
+    path: &Path,
+    sound: &[u8],
+) -> Result<BTreeMap<String, BTreeMap<String, String>>, LogError> {
     let reader = mcap::read::LinearReader::new_with_options(
-        &sound,
+        sound,
         mcap::read::Options::IgnoreEndMagic.into(),
     )
     .map_err(|source| LogError::Mcap {
@@ -577,6 +587,112 @@ pub fn read_metadata(
     Ok(out)
 }
 
+/// Schemas whose messages are nested objects, not rows of numbers.
+const NESTED_SCHEMAS: [&str; 2] = ["foxglove.FrameTransforms", "foxglove.SceneUpdate"];
+
+/// One message's top-level entries, read without building a JSON tree.
+struct FlatRow<'a>(Vec<(std::borrow::Cow<'a, str>, FlatValue)>);
+
+/// A key, borrowed from the message unless it holds escapes.
+struct Key<'a>(std::borrow::Cow<'a, str>);
+
+impl<'de: 'a, 'a> serde::Deserialize<'de> for Key<'a> {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V<'a>(std::marker::PhantomData<&'a ()>);
+        impl<'de: 'a, 'a> serde::de::Visitor<'de> for V<'a> {
+            type Value = Key<'a>;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a string")
+            }
+            fn visit_borrowed_str<E>(self, v: &'de str) -> Result<Key<'a>, E> {
+                Ok(Key(std::borrow::Cow::Borrowed(v)))
+            }
+            fn visit_str<E>(self, v: &str) -> Result<Key<'a>, E> {
+                Ok(Key(std::borrow::Cow::Owned(v.to_string())))
+            }
+        }
+        d.deserialize_str(V(std::marker::PhantomData))
+    }
+}
+
+/// A top-level value: a number, null, or anything else (skipped).
+enum FlatValue {
+    Number(f64),
+    Null,
+    Other,
+}
+
+impl<'de> serde::Deserialize<'de> for FlatValue {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = FlatValue;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a JSON value")
+            }
+            fn visit_f64<E>(self, v: f64) -> Result<FlatValue, E> {
+                Ok(FlatValue::Number(v))
+            }
+            fn visit_u64<E>(self, v: u64) -> Result<FlatValue, E> {
+                Ok(FlatValue::Number(v as f64))
+            }
+            fn visit_i64<E>(self, v: i64) -> Result<FlatValue, E> {
+                Ok(FlatValue::Number(v as f64))
+            }
+            fn visit_unit<E>(self) -> Result<FlatValue, E> {
+                Ok(FlatValue::Null)
+            }
+            fn visit_bool<E>(self, _: bool) -> Result<FlatValue, E> {
+                Ok(FlatValue::Other)
+            }
+            fn visit_str<E>(self, _: &str) -> Result<FlatValue, E> {
+                Ok(FlatValue::Other)
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut a: A,
+            ) -> Result<FlatValue, A::Error> {
+                while a.next_element::<serde::de::IgnoredAny>()?.is_some() {}
+                Ok(FlatValue::Other)
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                mut a: A,
+            ) -> Result<FlatValue, A::Error> {
+                while a
+                    .next_entry::<serde::de::IgnoredAny, serde::de::IgnoredAny>()?
+                    .is_some()
+                {}
+                Ok(FlatValue::Other)
+            }
+        }
+        d.deserialize_any(V)
+    }
+}
+
+impl<'de: 'a, 'a> serde::Deserialize<'de> for FlatRow<'a> {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V<'a>(std::marker::PhantomData<&'a ()>);
+        impl<'de: 'a, 'a> serde::de::Visitor<'de> for V<'a> {
+            type Value = FlatRow<'a>;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a JSON object")
+            }
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                mut a: A,
+            ) -> Result<FlatRow<'a>, A::Error> {
+                let mut row = Vec::new();
+                while let Some(Key(key)) = a.next_key::<Key<'de>>()? {
+                    row.push((key, a.next_value::<FlatValue>()?));
+                }
+                Ok(FlatRow(row))
+            }
+        }
+        d.deserialize_map(V(std::marker::PhantomData))
+    }
+}
+
 /// Reads every topic of the log at `path`. A file cut short (a killed run) or damaged
 /// is read up to the damage, which [`LogContents::damage`] describes; a file that does
 /// not start as MCAP is an error.
@@ -591,6 +707,7 @@ pub fn read_log(path: impl AsRef<Path>) -> Result<LogContents, LogError> {
         })?;
     let mut out = LogContents {
         damage,
+        metadata: metadata_of(path, &sound)?,
         ..LogContents::default()
     };
     for message in stream {
@@ -601,30 +718,46 @@ pub fn read_log(path: impl AsRef<Path>) -> Result<LogContents, LogError> {
                 break;
             }
         };
-        let Ok(serde_json::Value::Object(object)) =
-            serde_json::from_slice::<serde_json::Value>(&message.data)
-        else {
-            out.damage = Some(format!(
-                "topic {}: a message is not a JSON object",
-                message.channel.topic
-            ));
-            break;
+        let nested = message
+            .channel
+            .schema
+            .as_ref()
+            .is_some_and(|s| NESTED_SCHEMAS.contains(&s.name.as_str()));
+        let row = if nested {
+            // The 3D frames and the scene hold no columns: only their times are kept.
+            FlatRow(Vec::new())
+        } else {
+            match serde_json::from_slice::<FlatRow>(&message.data) {
+                Ok(row) => row,
+                Err(_) => {
+                    out.damage = Some(format!(
+                        "topic {}: a message is not a JSON object",
+                        message.channel.topic
+                    ));
+                    break;
+                }
+            }
         };
         let topic = out.topics.entry(message.channel.topic.clone()).or_default();
         let k = topic.t.len();
         topic.t.push(message.log_time as f64 * 1e-9);
-        for (name, v) in object {
-            // Numbers (and null for a value not available); nested messages such as
-            // the 3D frames are not columns.
-            if !(v.is_number() || v.is_null()) {
-                continue;
-            }
-            let column = topic
-                .fields
-                .entry(name)
-                .or_insert_with(|| vec![f64::NAN; k]);
+        for (name, v) in row.0 {
+            // Numbers (and null for a value not available); nested values are not
+            // columns.
+            let value = match v {
+                FlatValue::Number(x) => x,
+                FlatValue::Null => f64::NAN,
+                FlatValue::Other => continue,
+            };
+            let column = match topic.fields.get_mut(name.as_ref()) {
+                Some(c) => c,
+                None => topic
+                    .fields
+                    .entry(name.into_owned())
+                    .or_insert_with(|| vec![f64::NAN; k]),
+            };
             column.resize(k, f64::NAN);
-            column.push(v.as_f64().unwrap_or(f64::NAN));
+            column.push(value);
         }
         for column in topic.fields.values_mut() {
             column.resize(k + 1, f64::NAN);

@@ -1009,11 +1009,13 @@ pub fn review(path: &std::path::Path) -> Result<Review, RunError> {
             message: why,
         })
     };
-    let metadata = crate::log::read_metadata(path).map_err(|e| match e {
+    let contents = crate::log::read_log(path).map_err(|e| match e {
         LogError::Io { .. } => RunError::Log(e),
-        other => not_ours(format!("not an MCAP log: {other}")),
+        LogError::Mcap { .. } => not_ours(format!("not an MCAP log: {e}")),
+        other => not_ours(other.to_string()),
     })?;
-    let meta = metadata
+    let meta = contents
+        .metadata
         .get(METADATA)
         .ok_or_else(|| not_ours("not a softctl log (no softctl metadata record)".into()))?;
     let text = meta
@@ -1025,10 +1027,6 @@ pub fn review(path: &std::path::Path) -> Result<Review, RunError> {
     }
     let inputs = crate::metrics::MetricsInputs::from_metadata(meta)
         .ok_or_else(|| not_ours("its metadata lacks the metrics' inputs".into()))?;
-    let contents = crate::log::read_log(path).map_err(|e| match e {
-        LogError::Io { .. } => RunError::Log(e),
-        other => not_ours(other.to_string()),
-    })?;
     let robot = file.scenario.robot;
     let topics = match robot {
         RobotKind::Grub => grub::topics(),
