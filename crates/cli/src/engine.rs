@@ -530,8 +530,8 @@ pub fn frame_transforms_schema() -> serde_json::Value {
 
 /// A `foxglove.FrameTransforms` message of `frames` at time `t`.
 pub fn frame_transforms_json(t: f64, frames: &[Frame]) -> String {
-    let stamp = crate::scene::time(t);
-    let mut out = String::with_capacity(160 * frames.len() + 16);
+    let stamp = crate::scene::time(t).to_string();
+    let mut out = String::with_capacity(200 * frames.len() + 16);
     out.push_str("{\"transforms\":[");
     let num = |out: &mut String, key: &str, v: f64| {
         out.push('"');
@@ -547,10 +547,14 @@ pub fn frame_transforms_json(t: f64, frames: &[Frame]) -> String {
         if k > 0 {
             out.push(',');
         }
-        out.push_str(&format!(
-            "{{\"timestamp\":{stamp},\"parent_frame_id\":{:?},\"child_frame_id\":{:?},\"translation\":{{",
-            f.parent, f.child
-        ));
+        // Frame ids are plain identifiers: quoted as they are, they are JSON strings.
+        out.push_str("{\"timestamp\":");
+        out.push_str(&stamp);
+        out.push_str(",\"parent_frame_id\":\"");
+        out.push_str(f.parent);
+        out.push_str("\",\"child_frame_id\":\"");
+        out.push_str(f.child);
+        out.push_str("\",\"translation\":{");
         for (i, key) in ["x", "y", "z"].iter().enumerate() {
             if i > 0 {
                 out.push(',');

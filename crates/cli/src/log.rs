@@ -152,9 +152,13 @@ impl McapLog {
         let writer = mcap::WriteOptions::new()
             .profile("")
             // zstd at level 1: a fifth of the JSON's size, at a fraction of the default
-            // level's time (the log is written while the run goes).
+            // level's time (the log is written while the run goes). On the run's own
+            // thread: zstd's worker pool costs more than it saves on one-second chunks
+            // (the 300 s pick-and-place: 1.98 s wall single-threaded, 2.20 s with it)
+            // and would take a core from the other runs.
             .compression(Some(mcap::Compression::Zstd))
             .compression_level(1)
+            .compression_threads(0)
             .library(format!("softctl {}", env!("CARGO_PKG_VERSION")))
             .create(BufWriter::new(file))
             .map_err(|source| LogError::Mcap {
