@@ -274,8 +274,10 @@ fn main() {
     }
 
     println!();
-    println!("| shipped scenario, MCAP on | simulated | wall, median of 5 | real time × |");
-    println!("|---|---|---|---|");
+    println!(
+        "| shipped scenario | simulated | wall, MCAP on (median of 5) | MCAP off | logging adds | × real time |"
+    );
+    println!("|---|---|---|---|---|---|");
     let dir = std::env::temp_dir().join(format!("softctl-bench-{}", std::process::id()));
     for name in [
         "grub/default",
@@ -284,27 +286,52 @@ fn main() {
         "carr/x_axis_mpc_single",
     ] {
         let file = ScenarioFile::load(name, &[]).unwrap();
-        let options = RunOptions {
+        let logged = RunOptions {
             out_dir: Some(dir.clone()),
             no_log: false,
             live: None,
         };
+        let silent = RunOptions {
+            no_log: true,
+            ..logged.clone()
+        };
         // One run first: CARR's identification is cached per process, as in a table.
-        let first = softctl_cli::run(&file, &options).unwrap();
+        let first = softctl_cli::run(&file, &logged).unwrap();
         let simulated = first.memory.len() as f64 * first.dt_control;
-        let mut walls: Vec<f64> = (0..5)
-            .map(|_| {
+        // Logged and silent runs interleaved, so that the machine's load hits both.
+        let (mut on, mut off) = (Vec::new(), Vec::new());
+        for _ in 0..5 {
+            for (options, walls) in [(&logged, &mut on), (&silent, &mut off)] {
                 let start = Instant::now();
-                softctl_cli::run(&file, &options).unwrap();
-                start.elapsed().as_secs_f64()
-            })
-            .collect();
-        walls.sort_by(f64::total_cmp);
-        let wall = walls[2];
+                softctl_cli::run(&file, options).unwrap();
+                walls.push(start.elapsed().as_secs_f64());
+            }
+        }
+        let median = |mut v: Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[2]
+        };
+        let (on, off) = (median(on), median(off));
         println!(
-            "| {name} | {simulated:.0} s | {wall:.3} s | {:.0} |",
-            simulated / wall
+            "| {name} | {simulated:.0} s | {on:.3} s | {off:.3} s | {:.0} % | {:.0} |",
+            100.0 * (on / off - 1.0),
+            simulated / on
         );
     }
+    let log = dir.join("pick_place_nominal.mcap");
+    let mut reviews: Vec<f64> = (0..5)
+        .map(|_| {
+            let start = Instant::now();
+            softctl_cli::robots::review(&log).unwrap();
+            start.elapsed().as_secs_f64()
+        })
+        .collect();
+    reviews.sort_by(f64::total_cmp);
+    println!();
+    println!(
+        "`softctl review` of the 300 s pick-and-place log ({:.1} MB): {:.3} s (median of 5)",
+        std::fs::metadata(&log).map_or(0.0, |m| m.len() as f64 / 1e6),
+        reviews[2]
+    );
     let _ = std::fs::remove_dir_all(dir);
 }
