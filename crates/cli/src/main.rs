@@ -195,9 +195,10 @@ fn overrides(set: &[String], seed: Option<u64>) -> Result<Vec<Override>, Failure
 
 fn load(files: &[PathBuf], sets: &[Override]) -> Result<Vec<ScenarioFile>, Failure> {
     if files.is_empty() {
-        return Ok(vec![
-            ScenarioFile::load(shipped::DEFAULT, sets).map_err(|e| Failure(2, e.to_string()))?
-        ]);
+        return shipped::DEFAULT
+            .iter()
+            .map(|d| ScenarioFile::load(d, sets).map_err(|e| Failure(2, e.to_string())))
+            .collect();
     }
     files
         .iter()
@@ -270,15 +271,22 @@ fn real_main(command: Command) -> Result<(), Failure> {
                 !json && std::io::stderr().is_terminal(),
             );
             let mut first_error = None;
+            let mut done = Vec::new();
             for (s, r) in scenarios.iter().zip(results) {
                 match r {
                     Ok(out) if json => say!("{}", json_line(&out)),
-                    Ok(out) => print_run(&out, default),
+                    Ok(out) => {
+                        print_run(&out, default);
+                        done.push(out);
+                    }
                     Err(e) => {
                         eprintln!("softctl: error: {}: {e}", s.name());
                         first_error.get_or_insert(Failure::from(e));
                     }
                 }
+            }
+            if default && done.len() == shipped::DEFAULT.len() {
+                print_side_by_side(&done);
             }
             if softctl_cli::engine::STOP.load(Ordering::SeqCst) {
                 return Err(Failure(
@@ -585,6 +593,40 @@ fn json_line(out: &RunOutput) -> String {
 
 fn deg(out: &RunOutput, key: &str) -> f64 {
     rad_to_deg(out.metrics.get(key).unwrap_or(f64::NAN))
+}
+
+/// The default run's controllers, metric by metric.
+fn print_side_by_side(runs: &[RunOutput]) {
+    say!();
+    say!("Paper A's pick-and-place: 3 lb picked up at 90 s, put down at 210 s, unknown to the controllers");
+    let mut head = format!("{:<30}", "");
+    for o in runs {
+        head.push_str(&format!(" {:>32}", o.controller));
+    }
+    say!("{head}");
+    let row = |label: String, value: &dyn Fn(&RunOutput) -> f64| {
+        let mut line = format!("{label:<30}");
+        for o in runs {
+            line.push_str(&format!(" {:>28.2} deg", value(o)));
+        }
+        say!("{line}");
+    };
+    for link in [2, 3, 4] {
+        for (what, key) in [
+            ("q_goal error", "goal_error_rad"),
+            ("RMS error", "rms_error_rad"),
+        ] {
+            let key = format!("link{link}.{key}");
+            row(format!("link {link} {what}"), &|o| deg(o, &key));
+        }
+    }
+    row("mean q_goal error, links 2–4".into(), &|o| {
+        [2, 3, 4]
+            .iter()
+            .map(|l| deg(o, &format!("link{l}.goal_error_rad")))
+            .sum::<f64>()
+            / 3.0
+    });
 }
 
 fn print_run(out: &RunOutput, with_trajectory: bool) {

@@ -4,8 +4,18 @@
 
 include!(concat!(env!("OUT_DIR"), "/shipped.rs"));
 
-/// The built-in default: paper A's Grub with 3 lb under nominal MPC.
-pub const DEFAULT: &str = "grub/default.toml";
+/// The built-in default (`softctl` with no scenario): paper A's pick-and-place on King
+/// Louie, 3 lb picked up at 90 s and put down at 210 s, unknown to the controllers,
+/// side by side under paper A's nominal Coupling-Torque MPC, its MRAC/MPC, and the
+/// nominal MPC with softctl's offset-free estimate.
+pub const DEFAULT: [&str; 3] = [
+    "king_louie/pick_place_paper_nominal.toml",
+    "king_louie/pick_place_mrac_mpc.toml",
+    "king_louie/pick_place_nominal.toml",
+];
+
+/// Python's `run_default`: paper A's Grub with 3 lb under nominal MPC.
+pub const GRUB_DEFAULT: &str = "grub/default.toml";
 
 /// The shipped scenario that `name` refers to: its path under `scenarios/` with or
 /// without the `scenarios/` prefix and the `.toml` extension.

@@ -757,3 +757,29 @@ fn metrics_that_would_start_after_the_run_ends_are_refused() {
     let (code, _, err) = softctl(&["check", "grub/default", "--set", "metrics.start_s=59.5"]);
     assert_eq!(code, 0, "{err}");
 }
+
+/// With no scenario, `run` is paper A's pick-and-place under its nominal MPC, its
+/// MRAC/MPC and the offset-free nominal MPC, each logged, printed side by side.
+#[test]
+fn the_default_run_is_the_pick_and_place_side_by_side() {
+    let dir = scratch("default");
+    let (code, out, err) = softctl(&["run", "-o", dir.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("Paper A's pick-and-place"), "{out}");
+    let table = &out[out.find("Paper A's pick-and-place").unwrap()..];
+    for controller in ["Paper nominal", "MRAC/MPC", "offset-free"] {
+        assert!(table.contains(controller), "{table}");
+    }
+    let mean = table
+        .lines()
+        .find(|l| l.starts_with("mean q_goal error"))
+        .expect("a mean row");
+    assert_eq!(mean.matches("deg").count(), 3, "{mean}");
+    for name in [
+        "pick_place_paper_nominal",
+        "pick_place_mrac_mpc",
+        "pick_place_nominal",
+    ] {
+        assert!(dir.join(format!("{name}.mcap")).is_file(), "{name}");
+    }
+}

@@ -1013,7 +1013,7 @@ fn default_grub(
     seed: u64,
     mcap_path: Option<std::path::PathBuf>,
 ) -> PyResult<softctl_cli::ScenarioFile> {
-    let text = softctl_cli::shipped::find(softctl_cli::shipped::DEFAULT)
+    let text = softctl_cli::shipped::find(softctl_cli::shipped::GRUB_DEFAULT)
         .expect("the default scenario is shipped")
         .1;
     let mut file =
