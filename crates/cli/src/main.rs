@@ -27,7 +27,8 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Runs scenario files (several in parallel over the cores); with none, the
-    /// built-in default (the Grub with 3 lb under nominal MPC).
+    /// built-in default (paper A's pick-and-place on King Louie under three
+    /// controllers, side by side).
     Run {
         /// Scenario files, or names of shipped scenarios (`softctl scenarios`).
         files: Vec<PathBuf>,
