@@ -76,6 +76,9 @@ python-tests:
 bench:
 	cargo bench --workspace --all-features
 
-# Python's per-call overhead and run_many's scaling (needs the wheel: make python-tests).
+# Python's per-call overhead and run_many's scaling, and the embedded solver against
+# DAQP, OSQP and ProxQP on exported closed-loop QPs (needs the wheel: make python-tests).
 bench-python:
+	$(VENV)/bin/python -m pip install --quiet daqp osqp proxsuite scipy
 	$(VENV)/bin/python benches/python_overhead.py
+	$(VENV)/bin/python benches/qp_solvers.py

@@ -1,0 +1,176 @@
+"""The embedded MPC solver against DAQP, OSQP and ProxQP on the same closed-loop QPs.
+
+    pip install daqp osqp proxsuite       # from PyPI, as their users install them
+    python benches/qp_solvers.py [--steps N] [--repeat R]
+
+The QPs are the Grub's MPC (paper A's 1-DoF robot, 4 states, 2 inputs; N = 20,
+N_u = 8; input box, rate limits and soft joint limits) along a closed loop of setpoint
+steps, exported from `softctl.Mpc.qp()` one per step (`½ zᵀHz + gᵀz`, `lb ≤ z ≤ ub`,
+`bl ≤ Az ≤ bu`, solver units). Each solver is set up as its users would for MPC:
+
+- softctl: `Mpc.solve` (the Rust call, timed inside it: refreshing the QP's vectors from
+  the state, then the warm-started dual active-set solve);
+- DAQP: `daqp.solve(H, f, A, bupper, blower)` per step (its Python API builds and
+  factorises each call), simple bounds passed as such, default tolerances;
+- OSQP: set up once with the sparse `P` and `[I; A]`, then `update(q, l, u)` and a
+  warm-started `solve()` per step, default settings (eps 1e-3), and again at 1e-8;
+- ProxQP (proxsuite, dense): `init` once, `update(g, l, u, l_box, u_box)` and `solve()`
+  per step, default settings (infinite bounds as ±1e20).
+
+For each: the median and p99 of the time the solver reports for itself and the Python
+call's median wall time, the steps it reported as not solved, and the largest
+difference of its first move from the embedded solver's over the solved steps, as a
+fraction of the input range. Times are one
+run on a shared machine: compare ratios within one run.
+"""
+
+import argparse
+import time
+
+import numpy as np
+
+import softctl
+
+P_MAX = 137_895.0  # 20 psig, the Grub's valve range, Pa
+
+
+def grub_mpc():
+    grub = softctl.Grub(payload_kg=3 * softctl.KG_PER_LB)
+    x_op = np.array([0.0, 0.0, 40_000.0, 40_000.0])
+    u_op = np.array([40_000.0, 40_000.0])
+    a_c, b_c, d_c = grub.linearize(x_op, u_op)
+    a, b, d = softctl.zoh(a_c, b_c, d_c, 0.05)
+    mpc = softctl.Mpc(
+        a, b, q=100.0, r=1e-12, horizon=20, u_min=0.0, u_max=P_MAX, c=[0.0, 1.0, 0.0, 0.0],
+        r_du=1e-9, du_max=8_000.0, control_horizon=8, y_min=-0.35, y_max=0.35,
+        soft_linear=1e4, soft_quadratic=1.0, input_scale=[1000.0, 1000.0],
+    )
+    return grub, mpc, d
+
+
+def closed_loop_qps(steps):
+    """The QPs the embedded controller met along a closed loop on the truth plant."""
+    grub, mpc, d = grub_mpc()
+    x = np.array([0.0, 0.0, 40_000.0, 40_000.0])
+    goals = [0.0, 0.3, -0.3, 0.5, -0.1]
+    qps, moves, rust = [], [], []
+    for k in range(steps):
+        goal = goals[(k // 40) % len(goals)]
+        u = mpc.solve(x, goal, d=d)
+        rust.append(mpc.status["solve_time_s"])
+        qps.append(mpc.qp())
+        moves.append(u / 1000.0)  # solver units
+        x = grub.step(x, u, 0.05)
+    return qps, np.array(moves), np.array(rust)
+
+
+def embedded(qps, steps):
+    """softctl again over the same loop (its QPs are built from the state)."""
+    _, moves, rust = closed_loop_qps(steps)
+    return moves, rust, None
+
+
+def run_daqp(qps):
+    import daqp
+
+    moves, wall, own = [], [], []
+    for qp in qps:
+        n = len(qp["g"])
+        bupper = np.concatenate([qp["ub"], qp["bu"]])
+        blower = np.concatenate([qp["lb"], qp["bl"]])
+        sense = np.zeros(len(bupper), dtype=np.intc)
+        a = np.ascontiguousarray(qp["A"])
+        t0 = time.perf_counter()
+        x, _, flag, info = daqp.solve(qp["H"], qp["g"], a, bupper, blower, sense)
+        wall.append(time.perf_counter() - t0)
+        own.append(info.get("solve_time", np.nan) + info.get("setup_time", 0.0))
+        moves.append(np.asarray(x)[:2] if flag == 1 else np.full(2, np.nan))
+        assert len(x) == n
+    return np.array(moves), np.array(wall), np.array(own)
+
+
+def run_osqp(qps, eps=None):
+    import osqp
+    import scipy.sparse as sp
+
+    first = qps[0]
+    n = len(first["g"])
+    stacked = lambda qp: sp.csc_matrix(np.vstack([np.eye(n), qp["A"]]))  # noqa: E731
+    solver = osqp.OSQP()
+    settings = dict(verbose=False, warm_starting=True)
+    if eps is not None:
+        settings.update(eps_abs=eps, eps_rel=eps, max_iter=100_000, polishing=True)
+    solver.setup(P=sp.triu(sp.csc_matrix(first["H"])).tocsc(), q=first["g"], A=stacked(first),
+                 l=np.concatenate([first["lb"], first["bl"]]), u=np.concatenate([first["ub"], first["bu"]]),
+                 **settings)
+    moves, wall, own = [], [], []
+    for qp in qps:
+        t0 = time.perf_counter()
+        solver.update(q=qp["g"], l=np.concatenate([qp["lb"], qp["bl"]]), u=np.concatenate([qp["ub"], qp["bu"]]))
+        r = solver.solve()
+        wall.append(time.perf_counter() - t0)
+        own.append(r.info.run_time)
+        solved = r.info.status in ("solved", "solved inaccurate")
+        moves.append(r.x[:2] if solved else np.full(2, np.nan))
+    return np.array(moves), np.array(wall), np.array(own)
+
+
+def run_proxqp(qps):
+    import proxsuite
+
+    # ProxQP takes no infinite bounds: ±1e20 stands for none (its documented practice).
+    fin = lambda v: np.clip(v, -1e20, 1e20)  # noqa: E731
+    first = qps[0]
+    n, m = len(first["g"]), len(first["bl"])
+    qp = proxsuite.proxqp.dense.QP(n, 0, m, box_constraints=True)
+    qp.settings.compute_timings = True
+    qp.init(first["H"], first["g"], None, None, first["A"], fin(first["bl"]), fin(first["bu"]),
+            fin(first["lb"]), fin(first["ub"]))
+    moves, wall, own = [], [], []
+    for q in qps:
+        t0 = time.perf_counter()
+        qp.update(g=q["g"], l=fin(q["bl"]), u=fin(q["bu"]), l_box=fin(q["lb"]), u_box=fin(q["ub"]))
+        qp.solve()
+        wall.append(time.perf_counter() - t0)
+        own.append(qp.results.info.run_time * 1e-6)  # reported in µs
+        solved = str(qp.results.info.status).endswith("SOLVED")
+        moves.append(np.array(qp.results.x[:2]) if solved else np.full(2, np.nan))
+    return np.array(moves), np.array(wall), np.array(own)
+
+
+def stats(v):
+    v = np.asarray(v) * 1e6
+    if not np.all(np.isfinite(v)):
+        return "—", "—"
+    return f"{np.median(v):.2f} µs", f"{np.percentile(v, 99):.2f} µs"
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--steps", type=int, default=400)
+    args = p.parse_args()
+    qps, ref, rust = closed_loop_qps(args.steps)
+    print(f"{len(qps)} closed-loop Grub QPs: {len(qps[0]['g'])} variables, {len(qps[0]['bl'])} general rows")
+    print()
+    print("| solver, as its users set it up | own time, median | p99 | Python call, median | failed | largest first-move difference from embedded (of range) |")
+    print("|---|---|---|---|---|---|")
+    med, p99 = stats(rust)
+    print(f"| softctl embedded (`Mpc.solve`: QP refresh + warm solve) | {med} | {p99} | — | 0 | 0 |")
+    rows = [("DAQP 0.x, `daqp.solve` per step, defaults", run_daqp)]
+    rows.append(("OSQP, `update` + warm `solve`, defaults (eps 1e-3)", lambda q: run_osqp(q)))
+    rows.append(("OSQP, `update` + warm `solve`, eps 1e-8, polished", lambda q: run_osqp(q, 1e-8)))
+    rows.append(("ProxQP dense, `update` + `solve`, defaults", run_proxqp))
+    for name, fn in rows:
+        try:
+            moves, wall, own = fn(qps)
+        except ImportError as e:
+            print(f"| {name} | not installed ({e.name}) | | | |")
+            continue
+        ok = np.all(np.isfinite(moves), axis=1)
+        dev = np.max(np.abs(moves[ok] - ref[ok])) / (P_MAX / 1000.0) if ok.any() else np.nan
+        med, p99 = stats(own)
+        print(f"| {name} | {med} | {p99} | {stats(wall)[0]} | {int((~ok).sum())} | {dev:.1e} |")
+
+
+if __name__ == "__main__":
+    main()
