@@ -783,3 +783,26 @@ fn the_default_run_is_the_pick_and_place_side_by_side() {
         assert!(dir.join(format!("{name}.mcap")).is_file(), "{name}");
     }
 }
+
+/// `--live` takes one logged run and a positive speed; its options need it.
+#[test]
+fn live_options_are_checked_before_anything_runs() {
+    for (args, words) in [
+        (
+            vec!["run", "grub/default", "--live", "--no-log"],
+            "--live serves one run's log",
+        ),
+        (
+            vec!["run", "grub/default", "carr/x_axis_pid", "--live"],
+            "give one scenario",
+        ),
+        (vec!["run", "grub/default", "--live", "--speed", "0"], "--speed must be > 0"),
+        (vec!["run", "grub/default", "--live", "--speed", "nan"], "--speed must be > 0"),
+        (vec!["run", "grub/default", "--port", "9000"], "--live"),
+    ] {
+        let (code, _, err) = softctl(&args);
+        assert_eq!(code, 2, "{args:?}: {err}");
+        assert!(err.contains(words), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}
