@@ -796,8 +796,14 @@ fn live_options_are_checked_before_anything_runs() {
             vec!["run", "grub/default", "carr/x_axis_pid", "--live"],
             "give one scenario",
         ),
-        (vec!["run", "grub/default", "--live", "--speed", "0"], "--speed must be > 0"),
-        (vec!["run", "grub/default", "--live", "--speed", "nan"], "--speed must be > 0"),
+        (
+            vec!["run", "grub/default", "--live", "--speed", "0"],
+            "--speed must be > 0",
+        ),
+        (
+            vec!["run", "grub/default", "--live", "--speed", "nan"],
+            "--speed must be > 0",
+        ),
         (vec!["run", "grub/default", "--port", "9000"], "--live"),
     ] {
         let (code, _, err) = softctl(&args);
