@@ -55,7 +55,9 @@ pub struct Condensed<
     soft_linear: f64,
     soft_quadratic: f64,
     scaling: Scaling<NU, NY>,
-    /// Prediction horizon in use (`1 ≤ horizon ≤ N`, the capacity).
+    /// Prediction horizon in use (`1 ≤ horizon ≤ N`, the capacity). Loops over it
+    /// run as `(0..N).take(horizon)`: the bound `N` keeps their code as fast as when the
+    /// horizon was the constant `N` (a Cortex-M7 measures the difference).
     horizon: usize,
     nc: usize,
     /// Slack index (0-based among the slacks) of each output, `usize::MAX` if unbounded.
@@ -209,7 +211,7 @@ impl<
         // Markov parameters and their running sums.
         let mut apb = self.b;
         let mut sum = SMatrix::<f64, NY, NU>::zeros();
-        for i in 0..self.horizon {
+        for i in (0..N).take(self.horizon) {
             self.markov[i] = self.c * apb;
             sum += self.markov[i];
             self.markov_sum[i] = sum;
@@ -372,7 +374,7 @@ impl<
             }
         }
         // Soft output rows (bounds set per step).
-        for kk in 0..self.horizon {
+        for kk in (0..N).take(self.horizon) {
             for j in 0..NY {
                 for (finite, eps_sign) in [
                     (self.y_max[j].is_finite(), -1.0),
@@ -407,13 +409,13 @@ impl<
         let sy = self.scaling.output;
         // Free response.
         let mut x = *x0;
-        for kk in 0..self.horizon {
+        for kk in (0..N).take(self.horizon) {
             x = self.a * x + disturbance(kk);
             self.y_free[kk] = self.c * x;
         }
         // Linear term.
         self.qp.f[..self.qp.n].fill(0.0);
-        for kk in 0..self.horizon {
+        for kk in (0..N).take(self.horizon) {
             let e = self.q_at(kk) * (self.y_free[kk] - setpoint(kk).component_div(&sy));
             for jj in 0..nc.min(kk + 1) {
                 let fj = self.gamma(kk, jj).expect("jj ≤ kk").tr_mul(&e);
@@ -445,7 +447,7 @@ impl<
         }
         // Soft output rows.
         let mut r = self.m_rate;
-        for kk in 0..self.horizon {
+        for kk in (0..N).take(self.horizon) {
             for j in 0..NY {
                 if self.y_max[j].is_finite() {
                     self.qp.bl[r] = f64::NEG_INFINITY;
