@@ -267,25 +267,13 @@ impl Grub {
         u: Vec1<'py>,
         dt: f64,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (x, u) = (vector::<4>("x", &x)?, vector::<2>("u", &u)?);
-        let steps = plant_substeps(dt)?;
-        let x = simulate_hold(&self.model, 0.0, &x, &u, dt, steps);
-        if !x.iter().all(|v| v.is_finite()) {
-            return Err(input_err(
-                "x, u: the state left the model's range (it is not finite)",
-            ));
-        }
-        Ok(to_py1(py, &x))
+        plant_step::<_, 4, 2>(py, &self.model, &x, &u, dt)
     }
 
     /// The first-order model about `(x, u)`: `(A, B, d)` with
     /// `ẋ ≈ A x + B u + d`, exact at `(x, u)` (central differences).
     fn linearize<'py>(&self, py: Python<'py>, x: Vec1<'py>, u: Vec1<'py>) -> PyResult<Affine<'py>> {
-        let (x, u) = (vector::<4>("x", &x)?, vector::<2>("u", &u)?);
-        Ok(affine_to_py(
-            py,
-            &softctl_plant::linearize(&self.model, 0.0, &x, &u),
-        ))
+        plant_linearize::<_, 4, 2>(py, &self.model, &x, &u)
     }
 
     /// The state after `duration` s with `u` held, by `steps` RK4 steps.
@@ -317,6 +305,40 @@ impl Grub {
         }
         Ok(to_py1(py, &x))
     }
+}
+
+/// A plant's `step`: the state after `dt` s with `u` held, RK4 in substeps of at most
+/// 1 ms; a state that leaves the model's range is an error, never NaN.
+fn plant_step<'py, P: Plant<NX, NU>, const NX: usize, const NU: usize>(
+    py: Python<'py>,
+    model: &P,
+    x: &Vec1<'py>,
+    u: &Vec1<'py>,
+    dt: f64,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let (x, u) = (vector::<NX>("x", x)?, vector::<NU>("u", u)?);
+    let steps = plant_substeps(dt)?;
+    let x = simulate_hold(model, 0.0, &x, &u, dt, steps);
+    if !x.iter().all(|v| v.is_finite()) {
+        return Err(input_err(
+            "x, u: the state left the model's range (it is not finite)",
+        ));
+    }
+    Ok(to_py1(py, &x))
+}
+
+/// A plant's `linearize`: `(A, B, d)` about `(x, u)`.
+fn plant_linearize<'py, P: Plant<NX, NU>, const NX: usize, const NU: usize>(
+    py: Python<'py>,
+    model: &P,
+    x: &Vec1<'py>,
+    u: &Vec1<'py>,
+) -> PyResult<Affine<'py>> {
+    let (x, u) = (vector::<NX>("x", x)?, vector::<NU>("u", u)?);
+    Ok(affine_to_py(
+        py,
+        &softctl_plant::linearize(model, 0.0, &x, &u),
+    ))
 }
 
 /// Substeps of at most 1 ms for a plant `step` of `dt` s (finite, 0 < dt ≤ 60 s).
@@ -417,25 +439,13 @@ impl KingLouie {
         u: Vec1<'py>,
         dt: f64,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
-        let (x, u) = (vector::<16>("x", &x)?, vector::<8>("u", &u)?);
-        let steps = plant_substeps(dt)?;
-        let x = simulate_hold(&self.model, 0.0, &x, &u, dt, steps);
-        if !x.iter().all(|v| v.is_finite()) {
-            return Err(input_err(
-                "x, u: the state left the model's range (it is not finite)",
-            ));
-        }
-        Ok(to_py1(py, &x))
+        plant_step::<_, 16, 8>(py, &self.model, &x, &u, dt)
     }
 
     /// The first-order model about `(x, u)`: `(A, B, d)` with
     /// `ẋ ≈ A x + B u + d`, exact at `(x, u)` (central differences).
     fn linearize<'py>(&self, py: Python<'py>, x: Vec1<'py>, u: Vec1<'py>) -> PyResult<Affine<'py>> {
-        let (x, u) = (vector::<16>("x", &x)?, vector::<8>("u", &u)?);
-        Ok(affine_to_py(
-            py,
-            &softctl_plant::linearize(&self.model, 0.0, &x, &u),
-        ))
+        plant_linearize::<_, 16, 8>(py, &self.model, &x, &u)
     }
 
     /// The arm as URDF text.
