@@ -35,10 +35,11 @@ impl<C: Controller<NY, NU, NR>, const NY: usize, const NU: usize, const NR: usiz
     }
 }
 
-fn quantiles(mut ns: Vec<u64>) -> (f64, f64) {
+/// Median, p99 and max, µs.
+fn quantiles(mut ns: Vec<u64>) -> (f64, f64, f64) {
     ns.sort_unstable();
     let q = |p: f64| ns[((ns.len() - 1) as f64 * p).round() as usize] as f64 / 1e3;
-    (q(0.5), q(0.99))
+    (q(0.5), q(0.99), q(1.0))
 }
 
 fn per_tick<C, P, const NX: usize, const NU: usize, const NY: usize, const NR: usize>(
@@ -79,9 +80,9 @@ fn per_tick<C, P, const NX: usize, const NU: usize, const NY: usize, const NR: u
         &mut |_| {},
     )
     .expect("memory never fails");
-    let (median, p99) = quantiles(timed.ns);
+    let (median, p99, max) = quantiles(timed.ns);
     println!(
-        "| {name} | {median:.1} µs | {p99:.1} µs | {} |",
+        "| {name} | {median:.1} µs | {p99:.1} µs | {max:.1} µs | {} |",
         timing.ticks
     );
 }
@@ -94,8 +95,8 @@ fn main() {
     use softctl_adapt::stacks::{carr, grub, king_louie};
     use softctl_plant::units::{deg_to_rad, PA_PER_PSI};
 
-    println!("| shipped stack, closed loop | median per tick | p99 | ticks |");
-    println!("|---|---|---|---|");
+    println!("| shipped stack, closed loop | median per tick | p99 | max | ticks |");
+    println!("|---|---|---|---|---|");
     let goals = [
         [0.0],
         [deg_to_rad(20.0)],
