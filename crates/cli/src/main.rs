@@ -272,13 +272,17 @@ fn real_main(command: Command) -> Result<(), Failure> {
                 !json && std::io::stderr().is_terminal(),
             );
             let mut first_error = None;
-            let mut done = Vec::new();
+            // The default run's outputs, kept for the side-by-side table; any other
+            // run's output (its whole memory) is dropped once printed.
+            let mut defaults = Vec::new();
             for (s, r) in scenarios.iter().zip(results) {
                 match r {
                     Ok(out) if json => say!("{}", json_line(&out)),
                     Ok(out) => {
                         print_run(&out, default);
-                        done.push(out);
+                        if default {
+                            defaults.push(out);
+                        }
                     }
                     Err(e) => {
                         eprintln!("softctl: error: {}: {e}", s.name());
@@ -286,8 +290,8 @@ fn real_main(command: Command) -> Result<(), Failure> {
                     }
                 }
             }
-            if default && done.len() == shipped::DEFAULT.len() {
-                print_side_by_side(&done);
+            if defaults.len() == shipped::DEFAULT.len() {
+                print_side_by_side(&defaults);
             }
             if softctl_cli::engine::STOP.load(Ordering::SeqCst) {
                 return Err(Failure(

@@ -44,8 +44,8 @@
 //! `/carr/controller` (set-point and measured scaled lengths, solver status).
 
 use super::{
-    duration, log_path, non_negative, positive, rates, sink_and_run, unused, Check, Metrics,
-    RunError, RunOptions, RunOutput,
+    duration, non_negative, positive, rates, sink_and_run, unused, Check, Metrics, RunError,
+    RunOptions, RunOutput,
 };
 use crate::engine::{self, Timing, Topic};
 use crate::identification::{identify, CarrModels, IdentificationSetup, SwarmBudget};
@@ -536,7 +536,6 @@ pub fn run(
         metrics_start,
         models,
     } = prepared;
-    let log = log_path(file, options);
     let topics = topics();
     let mut sensor = SensorNoise::new(Vector2::repeat(noise), file.scenario.seed);
     let inputs = crate::metrics::MetricsInputs {
@@ -588,28 +587,21 @@ pub fn run(
         }
         Some(update(t, entities, &[]))
     });
-    let (memory, _) = sink_and_run(
-        file,
-        options,
-        &inputs,
-        Some((frames, scene)),
-        &log,
-        &mut |sink| {
-            let out = engine::run(
-                &mut plant,
-                x0,
-                timing,
-                &mut sensor,
-                stack.as_mut(),
-                &reference,
-                &[],
-                &topics,
-                sink,
-                progress,
-            )?;
-            Ok(out.solver_failures)
-        },
-    )?;
+    let (memory, log) = sink_and_run(file, options, &inputs, Some((frames, scene)), &mut |sink| {
+        engine::run(
+            &mut plant,
+            x0,
+            timing,
+            &mut sensor,
+            stack.as_mut(),
+            &reference,
+            &[],
+            &topics,
+            sink,
+            progress,
+        )?;
+        Ok(())
+    })?;
     Ok(RunOutput {
         name: file.name().to_string(),
         robot: file.scenario.robot,

@@ -13,9 +13,9 @@
 //! `/grub/input`, `/grub/controller` ([`GrubStatus`]'s fields).
 
 use super::{
-    duration, events, finite, gain_matrix, joint_waveform, log_path, non_negative, omega_path,
-    payload, positive, pressure_weights, rates, sink_and_run, theta0, theta_rows, unused,
-    write_theta, Check, PressureWeights, RunError, RunOptions, RunOutput, Waveform,
+    duration, events, finite, gain_matrix, joint_waveform, non_negative, omega_path, payload,
+    positive, pressure_weights, rates, sink_and_run, theta0, theta_rows, unused, write_theta,
+    Check, PressureWeights, RunError, RunOptions, RunOutput, Waveform,
 };
 use crate::engine::{self, Event, Timing, Topic};
 use crate::scenario::{ControllerKind, FieldError, ScenarioFile};
@@ -496,7 +496,6 @@ pub fn run(
         events,
         metrics_start,
     } = prepared;
-    let log = log_path(file, options);
     let topics = topics();
     let true_inertia = plant.inertia();
     let x0 = Vector4::new(0.0, 0.0, BASE_PRESSURE, BASE_PRESSURE);
@@ -536,42 +535,35 @@ pub fn run(
     )] });
     let scene =
         crate::scene::with_payload(vec![("grub_link".into(), "link".into(), link)], "grub_tip");
-    let (memory, _) = sink_and_run(
-        file,
-        options,
-        &inputs,
-        Some((frames, scene)),
-        &log,
-        &mut |sink| {
-            let out = match &mut stack {
-                Stack::Pid(c) => engine::run(
-                    &mut plant,
-                    x0,
-                    timing,
-                    &mut sensor,
-                    c.as_mut(),
-                    &reference,
-                    &events,
-                    &topics,
-                    sink,
-                    progress,
-                )?,
-                Stack::Mpc(c) => engine::run(
-                    &mut plant,
-                    x0,
-                    timing,
-                    &mut sensor,
-                    c.as_mut(),
-                    &reference,
-                    &events,
-                    &topics,
-                    sink,
-                    progress,
-                )?,
-            };
-            Ok(out.solver_failures)
-        },
-    )?;
+    let (memory, log) = sink_and_run(file, options, &inputs, Some((frames, scene)), &mut |sink| {
+        match &mut stack {
+            Stack::Pid(c) => engine::run(
+                &mut plant,
+                x0,
+                timing,
+                &mut sensor,
+                c.as_mut(),
+                &reference,
+                &events,
+                &topics,
+                sink,
+                progress,
+            )?,
+            Stack::Mpc(c) => engine::run(
+                &mut plant,
+                x0,
+                timing,
+                &mut sensor,
+                c.as_mut(),
+                &reference,
+                &events,
+                &topics,
+                sink,
+                progress,
+            )?,
+        };
+        Ok(())
+    })?;
     let theta = match &stack {
         Stack::Mpc(c) => c.mrac().map(|m| *m.theta()),
         Stack::Pid(_) => None,

@@ -75,9 +75,9 @@
 
 use super::grub::mrac_keys;
 use super::{
-    duration, events, joint_waveform, log_path, non_negative, omega_path, payload,
-    pressure_weights, rates, sink_and_run, theta0, theta_rows, unused, write_theta, Check,
-    PressureWeights, RunError, RunOptions, RunOutput, Waveform,
+    duration, events, joint_waveform, non_negative, omega_path, payload, pressure_weights, rates,
+    sink_and_run, theta0, theta_rows, unused, write_theta, Check, PressureWeights, RunError,
+    RunOptions, RunOutput, Waveform,
 };
 use crate::engine::{self, Event, Timing, Topic};
 use crate::scenario::{ControllerKind, FieldError, ReferenceKind, ScenarioFile, Split};
@@ -428,7 +428,6 @@ pub fn run(
         events,
         metrics_start,
     } = prepared;
-    let log = log_path(file, options);
     let topics = topics();
     let mut sensor = SensorNoise::new(noise, file.scenario.seed);
     let inputs = crate::metrics::MetricsInputs {
@@ -479,28 +478,21 @@ pub fn run(
         ));
     }
     let scene = crate::scene::with_payload(bodies, "gripper");
-    let (memory, _) = sink_and_run(
-        file,
-        options,
-        &inputs,
-        Some((frames, scene)),
-        &log,
-        &mut |sink| {
-            let out = engine::run(
-                &mut plant,
-                x0,
-                timing,
-                &mut sensor,
-                stack.as_mut(),
-                &reference,
-                &events,
-                &topics,
-                sink,
-                progress,
-            )?;
-            Ok(out.solver_failures)
-        },
-    )?;
+    let (memory, log) = sink_and_run(file, options, &inputs, Some((frames, scene)), &mut |sink| {
+        engine::run(
+            &mut plant,
+            x0,
+            timing,
+            &mut sensor,
+            stack.as_mut(),
+            &reference,
+            &events,
+            &topics,
+            sink,
+            progress,
+        )?;
+        Ok(())
+    })?;
     let theta = stack.theta();
     if mrac {
         write_theta(file, options, &theta)?;

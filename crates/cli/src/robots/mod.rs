@@ -208,19 +208,20 @@ fn run_metadata(
     m
 }
 
-/// Runs the loop into memory and, when a log is wanted, into an MCAP file written
-/// while the run goes, with the run's metadata, the scenario and (for King Louie) the
-/// URDF attached.
+/// Runs the loop into memory and, when `options` and the scenario want a log, into an
+/// MCAP file written while the run goes, with the run's metadata, the scenario and (for
+/// King Louie) the URDF attached, and served live when `options` say so. Returns the
+/// memory and the log's path.
 fn sink_and_run(
     file: &ScenarioFile,
     options: &RunOptions,
     inputs: &crate::metrics::MetricsInputs,
     frames: Option<(crate::engine::FrameFn, crate::scene::SceneFn)>,
-    log: &Option<PathBuf>,
-    body: &mut dyn FnMut(&mut dyn crate::engine::Sink) -> Result<usize, LogError>,
-) -> Result<(Memory, usize), RunError> {
+    body: &mut dyn FnMut(&mut dyn crate::engine::Sink) -> Result<(), LogError>,
+) -> Result<(Memory, Option<PathBuf>), RunError> {
     let mut memory = Memory::default();
-    let failures = match log {
+    let log = log_path(file, options);
+    match &log {
         Some(path) => {
             let mut mcap = crate::engine::McapSink::new(path)
                 .with_metadata(METADATA, run_metadata(file, inputs))
@@ -245,20 +246,21 @@ fn sink_and_run(
                     );
                 }
             }
-            if let Some(live) = &options.live {
-                let live = crate::live::Live::start(live).map_err(RunError::Runtime)?;
+            if let Some(live_options) = &options.live {
+                let live = crate::live::Live::start(live_options).map_err(RunError::Runtime)?;
                 eprintln!(
-                    "live: ws://127.0.0.1:{} (Foxglove: Open connection…)",
+                    "live: ws://{}:{} (Foxglove: Open connection…)",
+                    live_options.host,
                     live.port()
                 );
                 mcap = mcap.with_tap(Box::new(live));
             }
             let mut tee = crate::engine::Tee(&mut memory, &mut mcap);
-            body(&mut tee)?
+            body(&mut tee)?;
         }
         None => body(&mut memory)?,
-    };
-    Ok((memory, failures))
+    }
+    Ok((memory, log))
 }
 
 // ---------------------------------------------------------------------------------
