@@ -8,9 +8,9 @@
 //! covariance (and its trace bound), so each size 1–8 is compiled on its own. The ILC's
 //! buffers are slices already.
 
-use crate::{float_array, input_err};
+use crate::{float_values as floats, input_err};
 use nalgebra::{SMatrix, SVector};
-use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArrayLikeDyn};
+use numpy::{PyArray1, PyArray2};
 use pyo3::prelude::*;
 use softctl_adapt::ilc::{Ilc as IlcLaw, IlcSettings, QFilter};
 use softctl_adapt::mrac::{Mrac as MracLaw, MracSettings, OmegaPath, ThetaBounds};
@@ -23,13 +23,6 @@ fn status_text(s: StepStatus) -> &'static str {
         StepStatus::Saturated => "saturated",
         _ => "held",
     }
-}
-
-/// A float argument of any shape: (shape, row-major values).
-fn floats(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<(Vec<usize>, Vec<f64>)> {
-    let a: PyArrayLikeDyn<'_, f64, AllowTypeChange> = float_array(name, obj)?;
-    let v = a.as_array();
-    Ok((v.shape().to_vec(), v.iter().copied().collect()))
 }
 
 /// A `(rows, cols)` argument, or a scalar for every entry; finite.

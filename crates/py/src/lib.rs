@@ -103,6 +103,14 @@ where
     })
 }
 
+/// A float argument of any shape: its shape and its values in row-major order. NaN and
+/// infinities are kept; each caller says what they mean for its argument.
+fn float_values(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<(Vec<usize>, Vec<f64>)> {
+    let a: numpy::PyArrayLikeDyn<'_, f64, AllowTypeChange> = float_array(name, obj)?;
+    let v = a.as_array();
+    Ok((v.shape().to_vec(), v.iter().copied().collect()))
+}
+
 /// `ValueError` if `a` is an array whose number of dimensions is not `ndim` (numpy's
 /// own conversion would raise a confusing `TypeError`).
 fn check_ndim(name: &str, a: &Bound<'_, PyAny>, ndim: usize, expected: &str) -> PyResult<()> {

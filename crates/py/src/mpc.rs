@@ -10,7 +10,7 @@
 //! the bit below). The prediction horizon runs inside the horizon capacity
 //! (`MpcSettings::horizon`).
 
-use crate::{input_err, type_err};
+use crate::input_err;
 use nalgebra::{SMatrix, SVector};
 use softctl_mpc::clarabel_backend::ClarabelQp;
 use softctl_mpc::{
@@ -48,6 +48,16 @@ pub struct Problem {
     pub max_iter: u32,
 }
 
+impl Problem {
+    /// The embedded solver's settings: the defaults with the iteration budget.
+    fn solver_settings(&self) -> ActiveSetSettings {
+        ActiveSetSettings {
+            max_iter: self.max_iter,
+            ..ActiveSetSettings::default()
+        }
+    }
+}
+
 /// The last QP (solver units; the padding adds no variable or row): `½ zᵀHz + gᵀz`,
 /// `lb ≤ z ≤ ub`, `bl ≤ A z ≤ bu`, `z = [ũ₀ … ũ_{N_u−1}, ε]`.
 pub struct QpArrays {
@@ -62,16 +72,25 @@ pub struct QpArrays {
     pub bu: Vec<f64>,
 }
 
+/// A signal over the horizon, row-major: one value held, or one per step.
+#[derive(Clone, Copy, Debug)]
+pub enum Signal<'a> {
+    /// The same `n` values at every step.
+    Held(&'a [f64]),
+    /// `horizon × n` values.
+    Sequence(&'a [f64]),
+}
+
 /// One padded controller, whatever its compiled sizes and solver.
 pub trait Engine: Send + Sync {
-    /// One step; `reference` is `horizon × ny` and `d` `horizon × nx` (row-major),
+    /// One step: the `reference` (`ny` wide) and `d` (`nx` wide) over the horizon,
     /// `u_prev` the input applied last. Writes the input into `u`.
     fn step(
         &mut self,
         x0: &[f64],
         u_prev: &[f64],
-        reference: &[f64],
-        d: &[f64],
+        reference: Signal<'_>,
+        d: Signal<'_>,
         u: &mut [f64],
     ) -> SolveInfo;
     /// The last input returned (before the first step: the box point nearest 0).
@@ -93,7 +112,6 @@ struct Padded<
 > {
     mpc: Mpc<NX, NU, NY, N, NZ, NM, S>,
     nx: usize,
-    nu: usize,
     ny: usize,
     horizon: usize,
 }
@@ -159,10 +177,7 @@ impl<
         let settings = MpcSettings {
             horizon: Some(p.horizon),
             control_horizon: Some(p.control_horizon),
-            solver: ActiveSetSettings {
-                max_iter: p.max_iter,
-                ..ActiveSetSettings::default()
-            },
+            solver: p.solver_settings(),
         };
         let capacity = |e| match e {
             softctl_mpc::MpcError::ConstraintCapacity { needed, capacity } => format!(
@@ -181,7 +196,6 @@ impl<
         Ok(Padded {
             mpc,
             nx: p.nx,
-            nu: p.nu,
             ny: p.ny,
             horizon: p.horizon,
         })
@@ -202,38 +216,49 @@ impl<
         &mut self,
         x0: &[f64],
         u_prev: &[f64],
-        reference: &[f64],
-        d: &[f64],
+        reference: Signal<'_>,
+        d: Signal<'_>,
         u: &mut [f64],
     ) -> SolveInfo {
-        let (nx, ny) = (self.nx, self.ny);
-        let setpoint: [SVector<f64, NY>; N] = core::array::from_fn(|k| {
-            let k = k.min(self.horizon - 1);
-            head(&reference[k * ny..(k + 1) * ny], 0.0)
-        });
-        let disturbance: [SVector<f64, NX>; N] = core::array::from_fn(|k| {
-            let k = k.min(self.horizon - 1);
-            head(&d[k * nx..(k + 1) * nx], 0.0)
-        });
+        let horizon = self.horizon;
+        // A held signal goes to the MPC as held; a sequence fills the preview's
+        // capacity, its last value repeated past the horizon (never read).
+        fn preview<'s, const W: usize, const N: usize>(
+            signal: Signal<'_>,
+            width: usize,
+            horizon: usize,
+            storage: &'s mut Option<[SVector<f64, W>; N]>,
+        ) -> Preview<'s, SVector<f64, W>, N> {
+            match signal {
+                Signal::Held(v) => Preview::Held(head(v, 0.0)),
+                Signal::Sequence(v) => {
+                    Preview::Sequence(storage.insert(core::array::from_fn(|k| {
+                        let k = k.min(horizon - 1);
+                        head(&v[k * width..(k + 1) * width], 0.0)
+                    })))
+                }
+            }
+        }
+        let (mut setpoints, mut disturbances) = (None, None);
         let step = self.mpc.step(
             &head(x0, 0.0),
             &head(u_prev, 0.0),
-            Preview::Sequence(&setpoint),
-            Preview::Sequence(&disturbance),
+            preview(reference, self.ny, horizon, &mut setpoints),
+            preview(d, self.nx, horizon, &mut disturbances),
         );
-        u.copy_from_slice(&step.u.as_slice()[..self.nu]);
+        u.copy_from_slice(step.u.as_slice());
         step.info
     }
 
     fn last_input(&self, u: &mut [f64]) {
-        u.copy_from_slice(&self.mpc.last_safe_input().as_slice()[..self.nu]);
+        u.copy_from_slice(self.mpc.last_safe_input().as_slice());
     }
 
     fn plan(&self, u: &mut [f64], y: &mut [f64]) {
-        let (nu, ny) = (self.nu, self.ny);
+        let ny = self.ny;
         for k in 0..self.horizon {
             let uk = self.mpc.planned_input(k);
-            u[k * nu..(k + 1) * nu].copy_from_slice(&uk.as_slice()[..nu]);
+            u[k * NU..(k + 1) * NU].copy_from_slice(uk.as_slice());
             let yk = self.mpc.predicted_output(k + 1);
             y[k * ny..(k + 1) * ny].copy_from_slice(&yk.as_slice()[..ny]);
         }
@@ -294,10 +319,6 @@ pub fn build(p: &Problem, solver: &str) -> Result<Box<dyn Engine>, String> {
     macro_rules! engine {
         ($nx:literal, $nu:literal, $ny:literal, $nc:literal, $nm:literal) => {{
             const NZ: usize = $nu * $nc + $ny;
-            let settings = ActiveSetSettings {
-                max_iter: p.max_iter,
-                ..ActiveSetSettings::default()
-            };
             if clarabel {
                 Box::new(Padded::<$nx, $nu, $ny, HORIZON_MAX, NZ, $nm, _>::new(
                     &p,
@@ -306,7 +327,7 @@ pub fn build(p: &Problem, solver: &str) -> Result<Box<dyn Engine>, String> {
             } else {
                 Box::new(Padded::<$nx, $nu, $ny, HORIZON_MAX, NZ, $nm, _>::new(
                     &p,
-                    ActiveSet::new(settings),
+                    ActiveSet::new(p.solver_settings()),
                 )?)
             }
         }};
@@ -361,9 +382,6 @@ pub fn check_sizes(p: &Problem) -> pyo3::PyResult<()> {
             p.horizon.min(nc_max),
             p.control_horizon
         )));
-    }
-    if p.max_iter == 0 {
-        return Err(type_err("max_iter must be ≥ 1"));
     }
     Ok(())
 }
@@ -447,7 +465,13 @@ mod tests {
             let target = [0.3, -0.2, 0.6][t / 70];
             let reference = vec![target; 20];
             let d = dis.d.as_slice().repeat(20);
-            let info = engine.step(x.as_slice(), u.as_slice(), &reference, &d, &mut got);
+            let info = engine.step(
+                x.as_slice(),
+                u.as_slice(),
+                Signal::Sequence(&reference),
+                Signal::Sequence(&d),
+                &mut got,
+            );
             let step = exact.step(
                 &x,
                 &u,
@@ -534,8 +558,13 @@ mod tests {
         for t in 0..120 {
             let reference: [f64; 10] =
                 core::array::from_fn(|k| 0.3 * (0.05 * (t + k) as f64).sin());
-            let d = [0.001, -0.002].repeat(10);
-            let info = engine.step(x.as_slice(), u.as_slice(), &reference, &d, &mut got);
+            let info = engine.step(
+                x.as_slice(),
+                u.as_slice(),
+                Signal::Sequence(&reference),
+                Signal::Held(&[0.001, -0.002]),
+                &mut got,
+            );
             let sp: [SVector<f64, 1>; 10] = core::array::from_fn(|k| SVector::from([reference[k]]));
             let dv = SVector::from([0.001, -0.002]);
             let step = exact.step(&x, &u, Preview::Sequence(&sp), Preview::Held(dv));
@@ -577,19 +606,17 @@ mod tests {
 /// The `softctl.Mpc` class.
 pub mod py {
     use super::*;
-    use crate::float_array;
-    use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArrayLikeDyn};
+    use numpy::{PyArray1, PyArray2};
     use pyo3::prelude::*;
     use pyo3::types::PyDict;
 
     /// A float argument of any shape: (shape, row-major values), NaN refused.
     fn floats(name: &str, obj: &Bound<'_, PyAny>) -> PyResult<(Vec<usize>, Vec<f64>)> {
-        let a: PyArrayLikeDyn<'_, f64, AllowTypeChange> = float_array(name, obj)?;
-        let v = a.as_array();
+        let (shape, v) = crate::float_values(name, obj)?;
         if v.iter().any(|x| x.is_nan()) {
             return Err(input_err(format!("{name} must not hold NaN")));
         }
-        Ok((v.shape().to_vec(), v.iter().copied().collect()))
+        Ok((shape, v))
     }
 
     fn finite(name: &str, v: &[f64]) -> PyResult<()> {
@@ -681,12 +708,13 @@ pub mod py {
 
     /// A signal over the horizon: one value held (shape `(n,)`, or a scalar when
     /// `n == 1`) or one per step (`(horizon, n)`, or `(horizon,)` when `n == 1`).
+    /// Returns whether it is held, and its values.
     fn preview_arg(
         name: &str,
         obj: &Bound<'_, PyAny>,
         n: usize,
         horizon: usize,
-    ) -> PyResult<Vec<f64>> {
+    ) -> PyResult<(bool, Vec<f64>)> {
         let (shape, v) = floats(name, obj)?;
         finite(name, &v)?;
         let held = match shape.as_slice() {
@@ -701,7 +729,7 @@ pub mod py {
                 )))
             }
         };
-        Ok(if held { v.repeat(horizon) } else { v })
+        Ok((held, v))
     }
 
     type Plan<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
@@ -716,9 +744,9 @@ pub mod py {
         engine: Box<dyn Engine>,
         p: Problem,
         solver: String,
-        info: SolveInfo,
+        /// The last solve, if any.
+        last: Option<SolveInfo>,
         solve_time_s: f64,
-        steps: u64,
     }
 
     #[pymethods]
@@ -835,7 +863,15 @@ pub mod py {
                 soft_quadratic: crate::scalar("soft_quadratic", soft_quadratic, true)?,
                 input_scale: vec_or("input_scale", input_scale, nu, 1.0)?,
                 output_scale: vec_or("output_scale", output_scale, ny, 1.0)?,
-                max_iter: u32::try_from(max_iter.clamp(0, u32::MAX as i64)).unwrap_or(0),
+                max_iter: u32::try_from(max_iter)
+                    .ok()
+                    .filter(|m| *m >= 1)
+                    .ok_or_else(|| {
+                        input_err(format!(
+                            "max_iter must be in 1–{}, got {max_iter}",
+                            u32::MAX
+                        ))
+                    })?,
             };
             for (name, v) in [
                 ("input_scale", &p.input_scale),
@@ -848,21 +884,14 @@ pub mod py {
             if p.du_max.iter().any(|d| *d <= 0.0) {
                 return Err(input_err("du_max must be > 0 (∞ for no rate limit)"));
             }
-            if max_iter < 1 {
-                return Err(input_err(format!("max_iter must be ≥ 1, got {max_iter}")));
-            }
             check_sizes(&p)?;
             let engine = build(&p, solver).map_err(input_err)?;
             Ok(PyMpc {
                 engine,
                 p,
                 solver: solver.to_string(),
-                info: SolveInfo {
-                    status: softctl_mpc::SolveStatus::Optimal,
-                    iterations: 0,
-                },
+                last: None,
                 solve_time_s: 0.0,
-                steps: 0,
             })
         }
 
@@ -880,9 +909,16 @@ pub mod py {
             let x0 = matrix_arg("x0", x0, p.nx, 1)?;
             let reference = preview_arg("reference", reference, p.ny, p.horizon)?;
             let d = match d {
-                None => vec![0.0; p.nx * p.horizon],
+                None => (true, vec![0.0; p.nx]),
                 Some(d) => preview_arg("d", d, p.nx, p.horizon)?,
             };
+            fn signal((held, v): &(bool, Vec<f64>)) -> Signal<'_> {
+                if *held {
+                    Signal::Held(v)
+                } else {
+                    Signal::Sequence(v)
+                }
+            }
             let mut prev = vec![0.0; p.nu];
             match u_prev {
                 None => self.engine.last_input(&mut prev),
@@ -890,9 +926,9 @@ pub mod py {
             }
             let mut u = vec![0.0; p.nu];
             let start = std::time::Instant::now();
-            self.info = self.engine.step(&x0, &prev, &reference, &d, &mut u);
+            let (reference, d) = (signal(&reference), signal(&d));
+            self.last = Some(self.engine.step(&x0, &prev, reference, d, &mut u));
             self.solve_time_s = start.elapsed().as_secs_f64();
-            self.steps += 1;
             Ok(PyArray1::from_vec(py, u))
         }
 
@@ -903,16 +939,16 @@ pub mod py {
         fn status<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
             use softctl_mpc::SolveStatus as S;
             let d = PyDict::new(py);
-            let status = match (self.steps, self.info.status) {
-                (0, _) => "not solved",
-                (_, S::Optimal) => "optimal",
-                (_, S::IterationLimit) => "iteration limit",
-                (_, S::Infeasible) => "infeasible",
-                (_, S::NonFiniteInput) => "non-finite input",
-                (_, _) => "backend failure",
+            let status = match self.last.map(|i| i.status) {
+                None => "not solved",
+                Some(S::Optimal) => "optimal",
+                Some(S::IterationLimit) => "iteration limit",
+                Some(S::Infeasible) => "infeasible",
+                Some(S::NonFiniteInput) => "non-finite input",
+                Some(_) => "backend failure",
             };
             d.set_item("status", status)?;
-            d.set_item("iterations", self.info.iterations)?;
+            d.set_item("iterations", self.last.map_or(0, |i| i.iterations))?;
             d.set_item("solve_time_s", self.solve_time_s)?;
             Ok(d)
         }

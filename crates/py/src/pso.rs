@@ -5,8 +5,8 @@
 //! The swarm's dimension is compiled exactly (1–8); its particle count runs inside a
 //! capacity (`Swarm::with_particles`, the same swarm to the bit).
 
-use crate::{float_array, input_err};
-use numpy::{AllowTypeChange, PyArray1, PyArrayLikeDyn};
+use crate::{float_values, input_err};
+use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use softctl_adapt::identify::{
@@ -131,9 +131,8 @@ impl Pso {
         velocity_clamp: Option<f64>,
         initial_velocity: f64,
     ) -> PyResult<Self> {
-        let a: PyArrayLikeDyn<'_, f64, AllowTypeChange> = float_array("bounds", bounds)?;
-        let a = a.as_array();
-        let d = match a.shape() {
+        let (shape, a) = float_values("bounds", bounds)?;
+        let d = match shape.as_slice() {
             [d, 2] if (1..=D_MAX).contains(d) => *d,
             s => {
                 return Err(input_err(format!(
@@ -141,8 +140,8 @@ impl Pso {
                 )))
             }
         };
-        let lo: Vec<f64> = (0..d).map(|i| a[[i, 0]]).collect();
-        let hi: Vec<f64> = (0..d).map(|i| a[[i, 1]]).collect();
+        let lo: Vec<f64> = (0..d).map(|i| a[2 * i]).collect();
+        let hi: Vec<f64> = (0..d).map(|i| a[2 * i + 1]).collect();
         if lo.iter().chain(&hi).any(|v| !v.is_finite()) || lo.iter().zip(&hi).any(|(l, h)| l >= h) {
             return Err(input_err("bounds must be finite with lo < hi in every row"));
         }
@@ -282,9 +281,8 @@ pub fn identify_pam<'py>(
             )))
         }
     };
-    let ta: PyArrayLikeDyn<'_, f64, AllowTypeChange> = float_array("t", t)?;
-    let tv: Vec<f64> = ta.as_array().iter().copied().collect();
-    if ta.as_array().ndim() != 1 || tv.len() < 3 {
+    let (t_shape, tv) = float_values("t", t)?;
+    if t_shape.len() != 1 || tv.len() < 3 {
         return Err(input_err(
             "t must have shape (samples,) with at least 3 samples",
         ));
@@ -301,9 +299,8 @@ pub fn identify_pam<'py>(
         ));
     }
     let columns = |name: &str, a: &Bound<'py, PyAny>| -> PyResult<Vec<Vec<f64>>> {
-        let arr: PyArrayLikeDyn<'_, f64, AllowTypeChange> = float_array(name, a)?;
-        let v = arr.as_array();
-        let (n, m) = match v.shape() {
+        let (shape, flat) = float_values(name, a)?;
+        let (n, m) = match shape.as_slice() {
             [n, m] => (*n, *m),
             [n] => (*n, 1),
             s => {
@@ -315,15 +312,13 @@ pub fn identify_pam<'py>(
         };
         if n != tv.len() || m == 0 || m > 4 {
             return Err(input_err(format!(
-                "{name} must have shape ({}, M) with M in 1–4, got {:?}",
+                "{name} must have shape ({}, M) with M in 1–4, got {shape:?}",
                 tv.len(),
-                v.shape()
             )));
         }
-        if v.iter().any(|x| !x.is_finite()) {
+        if flat.iter().any(|x| !x.is_finite()) {
             return Err(input_err(format!("{name} must be finite")));
         }
-        let flat: Vec<f64> = v.iter().copied().collect();
         Ok((0..m)
             .map(|c| (0..n).map(|r| flat[r * m + c]).collect())
             .collect())
