@@ -64,12 +64,6 @@ def closed_loop_qps(steps):
     return qps, np.array(moves), np.array(rust)
 
 
-def embedded(qps, steps):
-    """softctl again over the same loop (its QPs are built from the state)."""
-    _, moves, rust = closed_loop_qps(steps)
-    return moves, rust, None
-
-
 def run_daqp(qps):
     import daqp
 
