@@ -158,7 +158,7 @@ impl<
         let weights = Weights::<NU, NY> {
             q: corner(&p.q, p.ny, p.ny, 0.0),
             q_terminal: p.q_terminal.as_ref().map(|q| corner(q, p.ny, p.ny, 0.0)),
-            r: corner(&p.r, p.nu, p.nu, 1.0),
+            r: corner(&p.r, p.nu, p.nu, 0.0),
             r_delta: corner(&p.r_du, p.nu, p.nu, 0.0),
         };
         let limits = Limits::<NU, NY> {
