@@ -109,7 +109,7 @@ proptest! {
         let arm = KingLouie::default();
         let (x0, u0) = resting_state(&arm, &SVector::<f64, JOINTS>::zeros());
         let settings = CtMpcSettings {
-            mrac: path.map(|p| CtMpcSettings::paper_mrac(0.01, p, false)),
+            mrac: path.map(|p| CtMpcSettings::designed_mrac(&KingLouie::default(), 0.01, p, false)),
             ..CtMpcSettings::default()
         };
         let mut stack = CtMpcStack::new(&settings, &x0, &u0).unwrap();

@@ -142,7 +142,12 @@ fn the_shipped_king_louie_mrac_ct_mpc_stack_never_allocates() {
     let (x0, u0) = resting_state(&arm, &SVector::<f64, JOINTS>::zeros());
     let mut stack = CtMpcStack::new(
         &CtMpcSettings {
-            mrac: Some(CtMpcSettings::paper_mrac(h, OmegaPath::Input, false)),
+            mrac: Some(CtMpcSettings::designed_mrac(
+                &KingLouie::default(),
+                h,
+                OmegaPath::Input,
+                false,
+            )),
             ..CtMpcSettings::default()
         },
         &x0,
@@ -269,7 +274,8 @@ fn nan_bursts_and_a_stuck_sensor_never_reach_an_actuator() {
     let y0 = arm.measure(&x0);
     let mut stack = CtMpcStack::new(
         &CtMpcSettings {
-            mrac: Some(CtMpcSettings::paper_mrac(
+            mrac: Some(CtMpcSettings::designed_mrac(
+                &KingLouie::default(),
                 0.01,
                 OmegaPath::PredictionModel,
                 false,

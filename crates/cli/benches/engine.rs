@@ -195,7 +195,14 @@ fn main() {
         let mut stack = king_louie::CtMpcStack::new(
             &king_louie::CtMpcSettings {
                 disturbance_gain: gain,
-                mrac: mrac.map(|p| king_louie::CtMpcSettings::paper_mrac(0.01, p, false)),
+                mrac: mrac.map(|p| {
+                    king_louie::CtMpcSettings::designed_mrac(
+                        &softctl_plant::king_louie::KingLouie::default(),
+                        0.01,
+                        p,
+                        false,
+                    )
+                }),
                 ..Default::default()
             },
             &x,

@@ -290,8 +290,17 @@ impl Metrics {
     }
 }
 
+/// The largest `|q|`, rad (NaN if any sample is NaN: a run that lost its state is not
+/// inside any range).
+pub fn peak_angle(q: &[f64]) -> f64 {
+    q.iter()
+        .try_fold(0.0_f64, |m, v| (!v.is_nan()).then(|| m.max(v.abs())))
+        .unwrap_or(f64::NAN)
+}
+
 /// Paper A's metrics from what the sink saw: `rms_error_rad`, `goal_error_rad`,
-/// `rise_time_s`, `steps`, `solver_failures`, and with the RLS estimate
+/// `rise_time_s`, `steps`, `oscillation_rad`, `peak_angle_rad` (the largest `|q|`),
+/// `solver_failures`, and with the RLS estimate
 /// `inertia_estimate_kg_m2` (at the end), `inertia_truth_kg_m2` and
 /// `inertia_settling_s` (±5 % from the first step on; NaN if never).
 pub fn grub(memory: &Memory, dt: f64, start: f64, failures: usize, true_inertia: f64) -> Metrics {
@@ -317,6 +326,7 @@ pub fn grub(memory: &Memory, dt: f64, start: f64, failures: usize, true_inertia:
         0.0,
     );
     out.push("oscillation_rad", osc);
+    out.push("peak_angle_rad", peak_angle(&q[from.min(q.len())..]));
     out.push(
         "oscillating",
         f64::from(u8::from(osc > OSCILLATION_THRESHOLD)),
@@ -358,7 +368,8 @@ pub fn settling_time(
     Some(t[settled] - t[first_step])
 }
 /// Paper A's metrics of links 2–4 (`link2.rms_error_rad`, `link2.goal_error_rad`,
-/// `link2.rise_time_s`, `link2.steps`, … `link4.…`), `solver_failures` (ticks) and
+/// `link2.rise_time_s`, `link2.steps`, `link2.oscillation_rad`, `link2.peak_angle_rad`,
+/// … `link4.…`), `solver_failures` (ticks) and
 /// `joint_solver_failures` (joint solves).
 pub fn king_louie(
     memory: &Memory,
@@ -390,6 +401,7 @@ pub fn king_louie(
         out.push(format!("link{n}.steps"), m.steps as f64);
         let osc = oscillation_amplitude(dt, &goal[k..], &q[k..], goal_frequency);
         out.push(format!("link{n}.oscillation_rad"), osc);
+        out.push(format!("link{n}.peak_angle_rad"), peak_angle(&q[k..]));
         worst = worst.max(osc);
     }
     out.push(

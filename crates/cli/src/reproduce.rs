@@ -13,6 +13,7 @@
 //! `softctl run NAME` gives the same figures. Findings C1–C7 each state the paper's
 //! claim, what the simulation shows, with numbers, and whether it reproduces.
 
+use crate::engine::{REFERENCE, STATE};
 use crate::figures::{error_panel, panel};
 use crate::plot::Figure;
 use crate::robots::{run_many, RunError, RunOptions, RunOutput};
@@ -846,10 +847,12 @@ fn c3(runs: &BTreeMap<Job, RunOutput>) -> Finding {
         },
         detail: format!(
             "Mean q_goal error {m:.2}° (links {:.2} / {:.2} / {:.2}) against {n:.2}° ({:.2} / \
-             {:.2} / {:.2}): {:.0} % lower (paper {:.0} %). Eq 14's Ω can cancel the payload's \
-             gravity but not its inertia (link 2's triples with 3 lb), and the gains that keep \
-             the loop stable adapt too slowly; the offset-free estimate (not the paper's) cuts \
-             the error by {:.0} %.",
+             {:.2} / {:.2}): {:.0} % lower (paper {:.0} %), with Γ on each link's own gravity \
+             entry only, sized for a 4 s adaptation time constant, and the linearised split \
+             (both departures from the paper). Ω corrects the payload's gravity, not its \
+             inertia (link 2's triples with 3 lb): the fourth step swings link 2 to {:.0}° \
+             before it settles. The offset-free estimate (not the paper's) cuts the error by \
+             {:.0} %.",
             me[0],
             me[1],
             me[2],
@@ -858,28 +861,57 @@ fn c3(runs: &BTreeMap<Job, RunOutput>) -> Finding {
             ne[2],
             100.0 * cut,
             100.0 * paper_cut,
+            job_metric(
+                runs,
+                "king_louie/steps_mrac_mpc_3lb",
+                "link2.peak_angle_rad"
+            ) * DEG,
             100.0 * (1.0 - mean_goal_error(runs, "king_louie/steps_nominal_3lb").0 / n),
         ),
     }
+}
+
+/// `|q − q_goal|` of links 2–4 at the first tick at or after `t`, averaged, degrees.
+fn error_at(out: &RunOutput, t: f64) -> f64 {
+    let k = out.memory.t().iter().position(|s| *s >= t - 1e-9);
+    let link = |n: usize| -> Option<f64> {
+        let k = k?;
+        let q = out.memory.column(STATE, &format!("q{n}_rad"))?;
+        let goal = out.memory.column(REFERENCE, &format!("q_goal{n}_rad"))?;
+        Some((q.get(k)? - goal.get(k)?).abs())
+    };
+    (2..5).map(|n| link(n).unwrap_or(f64::NAN)).sum::<f64>() * DEG / 3.0
 }
 
 fn c4(runs: &BTreeMap<Job, RunOutput>) -> Finding {
     let (n, _) = mean_goal_error(runs, "king_louie/pick_place_paper_nominal");
     let (m, _) = mean_goal_error(runs, "king_louie/pick_place_mrac_mpc");
     let (o, _) = mean_goal_error(runs, "king_louie/pick_place_nominal");
+    // 3 lb attached at 90 s and removed at 210 s; 20 s after each is the end of the
+    // second 10 s hold after it.
+    let at = |scenario: &str, t: f64| error_at(&runs[&Job::shipped(scenario)], t - 0.01);
+    let (m1, n1) = (
+        at("king_louie/pick_place_mrac_mpc", 110.0),
+        at("king_louie/pick_place_paper_nominal", 110.0),
+    );
+    let (m2, n2) = (
+        at("king_louie/pick_place_mrac_mpc", 230.0),
+        at("king_louie/pick_place_paper_nominal", 230.0),
+    );
     Finding {
         id: "C4",
         claim: "Paper A: in the pick-and-place trial MRAC/MPC recovers its accuracy after the \
                 unannounced 3 lb is attached and after it is removed.",
-        verdict: if m < 0.5 * n {
+        verdict: if m < 0.5 * n && m1 < 1.0 && m1 < n1 && m2 < 1.0 {
             Verdict::Reproduced
         } else {
             Verdict::NotReproduced
         },
         detail: format!(
             "Mean q_goal error over links 2–4 and all steps: MRAC/MPC {m:.2}°, nominal (Eq 6) \
-             {n:.2}°; the offset-free estimate (not the paper's) {o:.2}°. MRAC/MPC does not \
-             recover the payload's sag here (the same cause as C3)."
+             {n:.2}°; the offset-free estimate (not the paper's) {o:.2}°. 20 s after the \
+             pick-up MRAC/MPC is {m1:.2}° off (nominal {n1:.2}°), 20 s after the put-down \
+             {m2:.2}° (nominal, whose model is exact again, {n2:.2}°)."
         ),
     }
 }

@@ -292,6 +292,8 @@ pub enum Split {
     Torque,
     /// The torque-level split with the other joints' accelerations zero.
     QuasiStatic,
+    /// `QuasiStatic` with each joint's own gravity linearised in its own angle.
+    Linearised,
 }
 
 /// MPC settings.
@@ -390,6 +392,8 @@ pub enum RegressorChoice {
     Paper,
     /// Eq 14 on the MPC's Coupling-Torque split, link 4's own gravity entry.
     Split,
+    /// As `Split`, the gravity entries the gravity torque alone (no Coriolis part).
+    Gravity,
 }
 
 /// PID gains (ISA form `K_c (e + 1/T_i ∫e + T_d ė)`).

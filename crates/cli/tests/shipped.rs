@@ -136,33 +136,33 @@ fn the_king_louie_experiments_give_the_readme_figures() {
     let rows: [(&str, [f64; 3], [f64; 3]); 6] = [
         (
             "king_louie/steps_paper_nominal_0lb.toml",
-            [5.33, 4.06, 5.43],
-            [0.11, 0.04, 0.04],
+            [5.44, 4.08, 5.44],
+            [0.10, 0.04, 0.04],
         ),
         (
             "king_louie/steps_nominal_0lb.toml",
-            [6.40, 4.36, 5.45],
+            [6.55, 4.39, 5.45],
             [0.15, 0.06, 0.06],
         ),
         (
             "king_louie/steps_mrac_mpc_0lb.toml",
-            [5.75, 4.74, 6.31],
-            [0.15, 0.41, 0.51],
+            [5.91, 4.71, 6.34],
+            [0.19, 0.04, 0.12],
         ),
         (
             "king_louie/steps_paper_nominal_3lb.toml",
-            [35.76, 18.14, 8.38],
-            [35.41, 17.58, 6.33],
+            [30.91, 17.83, 8.66],
+            [30.44, 17.31, 6.73],
         ),
         (
             "king_louie/steps_nominal_3lb.toml",
-            [7.46, 4.87, 5.50],
-            [0.58, 0.24, 0.11],
+            [7.60, 4.77, 5.48],
+            [0.39, 0.08, 0.08],
         ),
         (
             "king_louie/steps_mrac_mpc_3lb.toml",
-            [42.69, 20.29, 8.90],
-            [28.58, 19.61, 3.39],
+            [24.75, 10.48, 7.14],
+            [4.46, 2.56, 0.92],
         ),
     ];
     for (name, rms, goal) in rows {
@@ -182,15 +182,11 @@ fn the_king_louie_experiments_give_the_readme_figures() {
     for (name, goal, digits) in [
         (
             "king_louie/pick_place_paper_nominal.toml",
-            [12.92, 6.43, 2.35],
+            [11.14, 6.33, 2.49],
             2,
         ),
-        ("king_louie/pick_place_nominal.toml", [0.42, 0.13, 0.06], 2),
-        (
-            "king_louie/pick_place_mrac_mpc.toml",
-            [13.32, 5.36, 2.65],
-            2,
-        ),
+        ("king_louie/pick_place_nominal.toml", [0.31, 0.08, 0.05], 2),
+        ("king_louie/pick_place_mrac_mpc.toml", [0.83, 1.09, 0.56], 2),
     ] {
         let keys: Vec<String> = (2..5).map(|n| l(n, "goal_error_rad")).collect();
         let expected: Vec<(&str, f64, usize)> = keys

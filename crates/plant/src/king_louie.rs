@@ -161,6 +161,12 @@ pub enum CouplingSplit {
     /// it is; the most robust of the three in closed loop with an unknown payload.
     #[default]
     QuasiStatic,
+    /// [`CouplingSplit::QuasiStatic`] with the joint's own gravity linearised in its
+    /// own angle: `g_i(q) ≈ g_i(q₀) + ∂g_i/∂q_i (q_i − q_i,₀)`, the slope joining the
+    /// stiffness (`K_p + ∂g_i/∂q_i`). Equal to `QuasiStatic` at `x`; over a horizon in
+    /// which the joint swings tens of degrees it predicts the gravity torque the swing
+    /// brings, where a held `g_i` does not (a payload's gravity is that torque).
+    Linearised,
 }
 
 /// The arm's rigid-body terms at one state (see [`KingLouie::terms`]).
@@ -348,6 +354,12 @@ impl KingLouie {
         // q̈ of the full model at x, for the inertial coupling M_ij q̈_j (the input's
         // effect enters through the pressures, which are states).
         let qdd = (form.a * x + form.d).fixed_rows::<JOINTS>(0).into_owned();
+        let slope = if split == CouplingSplit::Linearised {
+            self.gravity_slopes(x)
+        } else {
+            SVector::<f64, JOINTS>::zeros()
+        };
+        let q = x.fixed_rows::<JOINTS>(n).into_owned();
         for i in 0..n {
             let j = &self.params.joints[i];
             let mii = m[(i, i)];
@@ -355,10 +367,10 @@ impl KingLouie {
                 form.a[(i, col)] = 0.0;
             }
             form.a[(i, i)] = -(c[(i, i)] + j.damping) / mii;
-            form.a[(i, n + i)] = -j.stiffness / mii;
+            form.a[(i, n + i)] = -(j.stiffness + slope[i]) / mii;
             form.a[(i, 2 * n + i)] = j.gamma_plus() / mii;
             form.a[(i, 3 * n + i)] = -j.gamma_minus() / mii;
-            let mut tau_c = g[i];
+            let mut tau_c = g[i] - slope[i] * q[i];
             for k in (0..n).filter(|&k| k != i) {
                 tau_c += c[(i, k)] * qd[k];
                 if split == CouplingSplit::Torque {
@@ -372,6 +384,20 @@ impl KingLouie {
 }
 
 impl KingLouie {
+    /// `∂g_i/∂q_i` of the model's gravity torque at `x`'s angles, N·m/rad (central
+    /// differences, step 1e-5 rad: the truncation error, of order `h² g'''`, is below
+    /// 1e-9 of `g`).
+    pub fn gravity_slopes(&self, x: &SVector<f64, STATES>) -> SVector<f64, JOINTS> {
+        const H: f64 = 1e-5;
+        let q = x.fixed_rows::<JOINTS>(JOINTS).into_owned();
+        SVector::<f64, JOINTS>::from_fn(|i, _| {
+            let (mut up, mut down) = (q, q);
+            up[i] += H;
+            down[i] -= H;
+            (self.loaded.gravity(&up)[i] - self.loaded.gravity(&down)[i]) / (2.0 * H)
+        })
+    }
+
     /// Writes the arm (with the current payload merged into link 4) as URDF text.
     pub fn write_urdf<W: core::fmt::Write>(&self, out: &mut W) -> core::fmt::Result {
         let [l2, l3, l4] = LINK_LENGTHS;

@@ -8,9 +8,11 @@
 //!   arm terms at x̂, once: M, M⁻¹, C, g  (the controller's arm model)
 //!   per controlled joint i (0-based 1, 2, 3 = links 2, 3, 4), the split (Eq 6):
 //!     M_ii q̈_i + (C_ii + K_d) q̇_i + K_p q_i = K_γ⁺ p⁺_i − K_γ⁻ p⁻_i − τ_c,i,
-//!     τ_c,i = g_i + Σ_{j≠i} C_ij q̇_j, held over the horizon   (CouplingSplit::QuasiStatic)
+//!     τ_c,i = g_i + Σ_{j≠i} C_ij q̇_j, held over the horizon, but for the joint's own
+//!     gravity slope ∂g_i/∂q_i, which joins K_p               (CouplingSplit::Linearised)
 //!     [+ b̂_i: offset-free disturbance estimate]
-//!     [− Ω_i from MRAC (Eq 8–11, regressor Eq 14 on the same terms) in the q̈ row]
+//!     [− Ω_i from MRAC (Eq 8–11, regressor Eq 14 on the same terms) in the q̈ row,
+//!      linearised in q_i like the gravity]
 //!     exact ZOH, once per joint ─► MPC over N = 150 steps, N_u ≤ 10 moves
 //!     (box and rate limits); the same ZOH predicts the next angle for b̂
 //!   [u − Ω g with g from the same M: Eq 12]
@@ -41,9 +43,9 @@ use nalgebra::{SMatrix, SVector, Vector1};
 use softctl_mpc::coupling_torque::{joint_inputs, joint_states};
 use softctl_mpc::{CouplingTorqueMpc, Limits, MpcSettings, Preview, Scaling, Weights};
 use softctl_plant::discretize::expm_and_integral;
-use softctl_plant::king_louie::{CouplingSplit, KingLouie, INPUTS, JOINTS, STATES};
+use softctl_plant::king_louie::{ArmTerms, CouplingSplit, KingLouie, INPUTS, JOINTS, STATES};
 use softctl_plant::units::PA_PER_PSI;
-use softctl_plant::DiscreteAffine;
+use softctl_plant::{ContinuousAffine, DiscreteAffine};
 
 /// Measurements `[q₁…₄, p⁺₁…₄, p⁻₁…₄]`.
 pub const NY: usize = 3 * JOINTS;
@@ -136,7 +138,6 @@ impl Default for LinkWeights {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum RegressorForm {
     /// Paper A: Eq 14 on the arm's full Eq 1 form (`d = −M⁻¹ g`, A's blocks of `M⁻¹`).
-    #[default]
     Paper,
     /// Eq 14 on the Coupling-Torque split the MPC predicts with, so that Ω adapts on
     /// the same gravity terms the MPC holds (`g_i = −τ_c,i / M_ii`); and, a departure
@@ -144,6 +145,15 @@ pub enum RegressorForm {
     /// where the paper repeats link 3's `g₃` (the printed column has no `g₄`, so no θ
     /// could carry link 4's payload torque).
     Split,
+    /// As [`RegressorForm::Split`], but the gravity entries read the gravity torque
+    /// alone over the joint's own inertia, `g_i = −G_i(q) / M_ii`, without the
+    /// coupling's Coriolis part `Σ_{j≠i} C_ij q̇_j`: an unknown payload scales the
+    /// arm's gravity, not its velocity products, and a Coriolis term in Φ turns θ into
+    /// a velocity feedback that grows with the motion it causes (a departure from the
+    /// printed Eq 14, which reads `M⁻¹G`). The default, with
+    /// [`CtMpcSettings::designed_mrac`].
+    #[default]
+    Gravity,
 }
 
 /// Settings of [`CtMpcStack`].
@@ -175,7 +185,7 @@ pub struct CtMpcSettings {
 
 impl Default for CtMpcSettings {
     /// Nominal CT-MPC with the disturbance estimate (L = 0.3) on the no-payload model,
-    /// 100 Hz, `N_u = 10`, the quasi-static split, 0.6 psi per tick (60 psi/s, as the
+    /// 100 Hz, `N_u = 10`, the linearised split, 0.6 psi per tick (60 psi/s, as the
     /// Grub's), velocity filter τ = 0.05 s (all assumed; measured in the runner's docs).
     fn default() -> Self {
         CtMpcSettings {
@@ -185,33 +195,91 @@ impl Default for CtMpcSettings {
             velocity_tau: 0.05,
             weights: LinkWeights::default(),
             du_max: 0.6 * PA_PER_PSI,
-            split: CouplingSplit::QuasiStatic,
+            split: CouplingSplit::Linearised,
             disturbance_gain: 0.3,
             mrac: None,
             theta0: Theta::zeros(),
-            regressor: RegressorForm::Paper,
+            regressor: RegressorForm::Gravity,
         }
     }
 }
 
+/// Time constant of MRAC's adaptation loop on King Louie, s: the rule behind
+/// [`CtMpcSettings::designed_mrac`] (assumed: ≈3× slower than the MPC's own 1–1.5 s
+/// settling, so that θ integrates the steady error rather than the transient the MPC
+/// is still closing, and ≈2.5 time constants within a 10 s hold).
+pub const ADAPTATION_TIME_S: f64 = 4.0;
+
+/// Dead band of [`CtMpcSettings::designed_mrac`], rad (0.3°: 3σ of the default angle
+/// noise).
+pub const DESIGNED_DEADBAND: f64 = 0.3 * core::f64::consts::PI / 180.0;
+
+/// Row of Eq 14 that carries each link's own gravity (link 2: `g₂`; links 3 and 4 the
+/// last row, `g₃` and, with [`RegressorForm::Split`] or [`RegressorForm::Gravity`],
+/// link 4's own `g₄`).
+pub const OWN_GRAVITY_ROW: [usize; NL] = [1, 9, 9];
+
 impl CtMpcSettings {
-    /// Paper A's MRAC for this stack with Ω on `path`: α = 1.5 1/s (≈2 s to 95 % of a
-    /// step), Γ = 3e-5 and σ = 0.05 for every parameter (assumed, tuned with no mass
-    /// as the paper did: Eq 14's entries are state times model gains, up to ≈250 1/s²
-    /// times the angle, so Ω acts as a state feedback in the q̈ row; at 100 Hz,
-    /// Γ = 1e-4 drives link 3 into a limit cycle). `follow_goal` for sine goals
-    /// (paper A: q_ref = q_goal).
-    pub fn paper_mrac(
+    /// Paper A's MRAC (Eq 7–14) for this stack with Ω on `path`, gains by design
+    /// (paper A tuned Γ by hand and prints none):
+    ///
+    /// - **What adapts.** Γ is non-zero on each link's own gravity entry of Eq 14 only
+    ///   ([`OWN_GRAVITY_ROW`]), read as `g_l = −G_l(q)/M_ll` ([`RegressorForm::Gravity`]):
+    ///   an unknown payload is a gravity torque, and `θ_l g_l` is that torque's shape.
+    ///   Γ on the entries of stiffness and pressure (state times model gain) acts as
+    ///   state feedback inside the q̈ row and destabilised every trial at any Γ that
+    ///   adapts in minutes (a departure from using all ten entries; they stay in Φ and
+    ///   a scenario may give them a Γ).
+    /// - **How fast.** With Ω in the prediction model, an acceleration error `δ − Ω`
+    ///   leaves the nominal loop a steady angle error `e ≈ (δ − Ω)/k_l`, where `k_l`,
+    ///   the loop's stiffness per inertia, is close to the joint's own `K_p/M_ll`
+    ///   (measured: nominal Eq 6 runs with 3 lb leave 0.61 / 0.31 / 0.11 rad, i.e.
+    ///   `k = 1.2–1.5 K_p/M_ll` on links 2 / 3 / 4). Eq 10 then gives
+    ///   `Ω̇ = Γ Φ² e = (Γ Φ²/k)(δ − Ω)`, a first-order lag of time constant
+    ///   `τ_a = k/(Γ Φ²)`. So `Γ_l = K_p / (M_ll τ_a Φ_l²) = K_p M_ll / (τ_a G_l²)` with
+    ///   `M` and `G` of `model` at `q = 0` and τ_a = [`ADAPTATION_TIME_S`]: 0.022 / 0.039
+    ///   / 0.11 for the default arm (2–8× faster adaptation oscillated on the 3 lb steps;
+    ///   2× slower left 30 % more error after a 10 s hold).
+    /// - With Ω on the input (Eq 12, [`OmegaPath::Input`]) the MPC does not know Ω and
+    ///   answers it as a disturbance, so the loop needs a slower adaptation: τ_a is four
+    ///   times longer (at τ_a = 4 s the 1 lb steps limit-cycle at ±13°; at 16 s they end
+    ///   at 0.30 / 0.18 / 0.16°). With 3 lb no Γ tried (down to a tenth) kept Eq 12
+    ///   stable: paper A's preference for Eq 7 is borne out.
+    /// - σ = 0.05 on every entry (assumed): the leakage's fixed point `|θ| = Γ|Φ|/σ`
+    ///   (9, 29 and 200 for links 2–4) stays far above the θ a 3 lb payload needs
+    ///   (≈1.4, 2.5 and 7: `ΔG_l/G_l`), so σ does not cap the compensation.
+    /// - Dead band 0.3°, three times the default angle noise (0.1°, 1σ), where paper A
+    ///   prints 1° (a departure: with 1° θ stops while the arm still sits up to 1° off,
+    ///   and after a payload is put down the no-load error stays at 0.6° instead of
+    ///   0.2°; the dead band's job, not adapting on noise, needs only a few σ).
+    /// - α = 1.5 1/s (≈2 s to 95 % of a step).
+    ///
+    /// `follow_goal` for sine goals (paper A: q_ref = q_goal).
+    pub fn designed_mrac(
+        model: &KingLouie,
         dt: f64,
         path: OmegaPath,
         follow_goal: bool,
     ) -> MracSettings<KING_LOUIE_PARAMS, KING_LOUIE_LINKS> {
+        let q = SVector::<f64, JOINTS>::zeros();
+        let m = model.chain().mass_matrix(&q);
+        let g = model.chain().gravity(&q);
+        let tau = match path {
+            OmegaPath::Input => 4.0 * ADAPTATION_TIME_S,
+            _ => ADAPTATION_TIME_S,
+        };
+        let mut gamma = Theta::zeros();
+        for (l, &j) in LINKS.iter().enumerate() {
+            let kp = model.params().joints[j].stiffness;
+            gamma[(OWN_GRAVITY_ROW[l], l)] = kp * m[(j, j)] / (tau * g[j] * g[j]);
+        }
         MracSettings {
             dt,
             alpha: SVector::repeat(1.5),
             follow_goal,
-            gamma: SMatrix::repeat(3e-5),
+            gamma,
             sigma: SMatrix::repeat(0.05),
+            deadband: DESIGNED_DEADBAND,
             path,
             ..MracSettings::default()
         }
@@ -284,6 +352,37 @@ impl Telemetry for KingLouieStatus {
 
     fn solved(&self) -> bool {
         self.failures == 0
+    }
+}
+
+/// Eq 14's Φ at `x` read from the model `form` (see [`RegressorForm`]); `terms` and
+/// `split_form` are the arm's terms and its Coupling-Torque split at `x`.
+fn regressor(
+    model: &KingLouie,
+    form_kind: RegressorForm,
+    terms: &ArmTerms,
+    split_form: &ContinuousAffine<STATES, INPUTS>,
+    x: &SVector<f64, STATES>,
+) -> Theta {
+    match form_kind {
+        RegressorForm::Paper => {
+            let paper = model.coupling_form_with(terms, x, CouplingSplit::Blocks);
+            kl_regressor(&paper, x)
+        }
+        RegressorForm::Split => {
+            let mut phi = kl_regressor(split_form, x);
+            phi[(9, 2)] = split_form.d[3];
+            phi
+        }
+        RegressorForm::Gravity => {
+            let mut gravity = *split_form;
+            for i in 0..JOINTS {
+                gravity.d[i] = -terms.g[i] / terms.m[(i, i)];
+            }
+            let mut phi = kl_regressor(&gravity, x);
+            phi[(9, 2)] = gravity.d[3];
+            phi
+        }
     }
 }
 
@@ -407,11 +506,50 @@ impl Controller<NY, NU, NL> for CtMpcStack {
         let form = self
             .model
             .coupling_form_with(&terms, &x, self.settings.split);
-        // Each joint's exact ZOH, once: the MPC, the bias update and the prediction.
-        let mut zoh = [(SMatrix::<f64, 4, 4>::zeros(), SMatrix::<f64, 4, 4>::zeros()); NL];
         let mut joint_models = [softctl_mpc::coupling_torque::joint_model(&form, &x, 0); NL];
         for (l, &j) in LINKS.iter().enumerate() {
             joint_models[l] = softctl_mpc::coupling_torque::joint_model(&form, &x, j);
+        }
+        let (mut omega, mut q_ref, mut rate) = ([0.0; NL], q_goal, [0.0; NL]);
+        let mut accel = [0.0; NL];
+        if let Some(mrac) = &mut self.mrac {
+            let phi = regressor(&self.model, self.settings.regressor, &terms, &form, &x);
+            let q = SVector::<f64, NL>::from_fn(|l, _| x[JOINTS + LINKS[l]]);
+            let out = mrac.step(&SVector::from(q_goal), &q, &phi);
+            let path = mrac.path();
+            for l in 0..NL {
+                omega[l] = out.omega[l];
+                q_ref[l] = out.q_ref[l];
+                rate[l] = out.q_ref_rate[l];
+                accel[l] += path.drift_offset(omega[l]);
+            }
+            // With the linearised split, Ω(q) = Σ θ_j Φ_j(q) is linearised in each
+            // link's own angle too (forward differences, 1e-6 rad), like the gravity
+            // it adapts: the MPC predicts −Ω(q₀) − Ω'(q − q₀).
+            if self.settings.split == CouplingSplit::Linearised
+                && path == OmegaPath::PredictionModel
+            {
+                const H: f64 = 1e-6;
+                let theta = *mrac.theta();
+                for (l, &j) in LINKS.iter().enumerate() {
+                    let mut xh = x;
+                    xh[JOINTS + j] += H;
+                    let th = self.model.terms(&xh);
+                    let fh = self.model.coupling_form_with(&th, &xh, self.settings.split);
+                    let ph = regressor(&self.model, self.settings.regressor, &th, &fh, &xh);
+                    let slope: f64 = (0..KING_LOUIE_PARAMS)
+                        .map(|p| theta[(p, l)] * (ph[(p, l)] - phi[(p, l)]) / H)
+                        .sum();
+                    if slope.is_finite() {
+                        joint_models[l].a[(0, 1)] -= slope;
+                        joint_models[l].d[0] += slope * x[JOINTS + j];
+                    }
+                }
+            }
+        }
+        // Each joint's exact ZOH, once: the MPC, the bias update and the prediction.
+        let mut zoh = [(SMatrix::<f64, 4, 4>::zeros(), SMatrix::<f64, 4, 4>::zeros()); NL];
+        for (l, &j) in LINKS.iter().enumerate() {
             zoh[l] = expm_and_integral(&joint_models[l].a, dt);
             if let Some(pred) = self.predicted {
                 let f21 = zoh[l].1[(1, 0)];
@@ -420,31 +558,7 @@ impl Controller<NY, NU, NL> for CtMpcStack {
                     self.bias[l] += self.settings.disturbance_gain * e / f21;
                 }
             }
-        }
-        let (mut omega, mut q_ref, mut rate) = ([0.0; NL], q_goal, [0.0; NL]);
-        let mut accel = self.bias;
-        if let Some(mrac) = &mut self.mrac {
-            let phi = match self.settings.regressor {
-                RegressorForm::Paper => {
-                    let paper = self
-                        .model
-                        .coupling_form_with(&terms, &x, CouplingSplit::Blocks);
-                    kl_regressor(&paper, &x)
-                }
-                RegressorForm::Split => {
-                    let mut phi = kl_regressor(&form, &x);
-                    phi[(9, 2)] = form.d[3];
-                    phi
-                }
-            };
-            let q = SVector::<f64, NL>::from_fn(|l, _| x[JOINTS + LINKS[l]]);
-            let out = mrac.step(&SVector::from(q_goal), &q, &phi);
-            for l in 0..NL {
-                omega[l] = out.omega[l];
-                q_ref[l] = out.q_ref[l];
-                rate[l] = out.q_ref_rate[l];
-                accel[l] += mrac.path().drift_offset(omega[l]);
-            }
+            accel[l] += self.bias[l];
         }
         let offsets: [SVector<f64, 4>; NL] =
             core::array::from_fn(|l| zoh[l].1.column(0) * accel[l]);

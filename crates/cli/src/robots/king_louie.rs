@@ -40,20 +40,28 @@
 //! | nominal + estimate, 100 Hz, N = 150, blocks | 0.09 0.03 0.05 | 30 14 5.5 (limit cycle) |
 //! | paper-nominal, 100 Hz, torque | 0.68 0.79 0.10 | 45 14 7.7 (limit cycle) |
 //! | nominal + estimate, 100 Hz, torque | 0.18 0.09 0.05 | 0.27 0.18 0.08 |
-//! | **paper-nominal, 100 Hz, quasi-static** | 0.11 0.04 0.04 | 35 18 6.3 (settled sag) |
-//! | **nominal + estimate, 100 Hz, quasi-static** | 0.15 0.06 0.06 | 0.58 0.24 0.11 |
+//! | paper-nominal, 100 Hz, quasi-static | 0.11 0.04 0.04 | 35 18 6.3 (settled sag) |
+//! | nominal + estimate, 100 Hz, quasi-static | 0.15 0.06 0.06 | 0.58 0.24 0.11 |
+//! | paper-nominal, 3 lb known to the model, quasi-static | | 9.3 4.5 1.4 (limit cycle ±71°) |
+//! | paper-nominal, 3 lb known to the model, linearised | | 1.33 0.70 0.19 |
+//! | **paper-nominal, 100 Hz, linearised** | 0.10 0.04 0.04 | 30 17 6.7 (settled sag) |
+//! | **nominal + estimate, 100 Hz, linearised** | 0.15 0.06 0.06 | 0.39 0.08 0.08 |
 //!
 //! (100 Hz rows with Q = 50, R_Δ = 100 /psi²; at 20 Hz with the blocks split only
 //! R_Δ ≥ 1000 /psi², 5–6 s rises, avoided the limit cycle, still 4–10° off with 3 lb.)
 //! So the rate alone does not fix the payload; the split does (the quasi-static split
-//! at 20 Hz, `N = 30` was not measured).
+//! at 20 Hz, `N = 30` was not measured). The quasi-static split still holds each
+//! joint's own gravity over the 1.5 s horizon; with a heavy payload that swings 35°
+//! in it the prediction is wrong enough to limit-cycle even when the model knows the
+//! payload, so the default is `CouplingSplit::Linearised`: the joint's own gravity
+//! slope joins its stiffness (and MRAC's Ω is linearised the same way).
 //! Paper-nominal with 3 lb is stable but sags by the unmodelled gravity torque over
 //! the joint stiffness (≈9 N·m / 12.3 N·m/rad ≈ 40°): Eq 6 alone has no integral
-//! action; the paper's hardware, 8.66°, had a model nearer its truth. MRAC/MPC (Eq 7,
-//! Γ = 3e-5) started from θ after 300 s of no-load steps (θ_{m=0}) cuts that sag on
-//! links 2 and 4 (28.6°, 3.4° against 35.4°, 6.3°) but not on link 3 (19.6° against
-//! 17.6°), and costs 0.3–0.5° on links 3–4 with no payload: the offset-free estimate,
-//! not Eq 14's MRAC, is what makes this stack robust to the payload.
+//! action; the paper's hardware, 8.66°, had a model nearer its truth. MRAC/MPC with
+//! the designed gains (`CtMpcSettings::designed_mrac`: Γ on the gravity entries only,
+//! a 4 s adaptation time constant) from θ_{m=0} ends the 3 lb steps at 4.5 / 2.6 /
+//! 0.9° (with paper A's structure and one Γ = 3e-5 for every entry: 28.6 / 19.6 /
+//! 3.4° and a limit cycle).
 //!
 //! - 100 Hz (assumed: the public node runs at 300 Hz; 100 Hz is the slowest of the
 //!   rates tried at which the estimate absorbs the 3 lb, and keeps a 300 s run at
@@ -228,6 +236,7 @@ fn settings(
                     Split::Blocks => CouplingSplit::Blocks,
                     Split::Torque => CouplingSplit::Torque,
                     Split::QuasiStatic => CouplingSplit::QuasiStatic,
+                    Split::Linearised => CouplingSplit::Linearised,
                 };
             }
         }
@@ -250,13 +259,14 @@ fn settings(
     .map_err(loc)?;
     if let Some(path) = omega_path(file).map_err(loc)? {
         let sine = file.scenario.reference.kind == ReferenceKind::Sine;
-        let mut mrac = CtMpcSettings::paper_mrac(dt, path, sine);
+        let mut mrac = CtMpcSettings::designed_mrac(&s.model, dt, path, sine);
         if let Some(m) = &c.mrac {
             mrac_keys(&mut mrac, m).map_err(loc)?;
             if let Some(r) = m.regressor {
                 s.regressor = match r {
                     crate::scenario::RegressorChoice::Paper => RegressorForm::Paper,
                     crate::scenario::RegressorChoice::Split => RegressorForm::Split,
+                    crate::scenario::RegressorChoice::Gravity => RegressorForm::Gravity,
                 };
             }
         }

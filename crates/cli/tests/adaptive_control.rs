@@ -1,0 +1,128 @@
+//! Paper A's claims for King Louie, checked on the shipped scenarios: MRAC/MPC keeps
+//! its accuracy under a payload the controller was not told about (Table II), recovers
+//! after the payload is picked up and put down (the pick-and-place trial), and is
+//! stable over the paper's envelope (0–3 lb every 0.25 lb, steps and sine).
+
+use softctl_cli::engine::{REFERENCE, STATE};
+use softctl_cli::scenario::Override;
+use softctl_cli::sweep::Sweep;
+use softctl_cli::{run, RunOptions, RunOutput, ScenarioFile};
+use std::path::Path;
+
+const SILENT: RunOptions = RunOptions {
+    out_dir: None,
+    no_log: true,
+    live: None,
+};
+
+fn scenario(name: &str, sets: &[&str]) -> ScenarioFile {
+    let sets: Vec<Override> = sets.iter().map(|s| s.parse().unwrap()).collect();
+    ScenarioFile::load(format!("scenarios/king_louie/{name}.toml"), &sets).unwrap()
+}
+
+fn run_scenario(name: &str) -> RunOutput {
+    run(&scenario(name, &[]), &SILENT).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+/// Mean over links 2–4 of a per-link metric, in degrees.
+fn mean_deg(out: &RunOutput, metric: &str) -> f64 {
+    (2..5)
+        .map(|n| out.metrics.get(&format!("link{n}.{metric}")).unwrap())
+        .sum::<f64>()
+        .to_degrees()
+        / 3.0
+}
+
+#[test]
+fn table_ii_mrac_halves_the_nominal_error_under_an_unknown_3_lb() {
+    let nominal = mean_deg(&run_scenario("steps_paper_nominal_3lb"), "goal_error_rad");
+    let mrac = mean_deg(&run_scenario("steps_mrac_mpc_3lb"), "goal_error_rad");
+    assert!(
+        mrac <= 0.5 * nominal,
+        "3 lb: MRAC/MPC {mrac:.2}° vs nominal {nominal:.2}°"
+    );
+    let nominal = mean_deg(&run_scenario("steps_paper_nominal_0lb"), "goal_error_rad");
+    let mrac = mean_deg(&run_scenario("steps_mrac_mpc_0lb"), "goal_error_rad");
+    assert!(
+        mrac <= nominal + 0.5,
+        "no load: MRAC/MPC {mrac:.2}° vs nominal {nominal:.2}°"
+    );
+}
+
+/// `|q − q_goal|` of links 2–4 at time `t`, averaged, degrees.
+fn error_at(out: &RunOutput, t: f64) -> f64 {
+    let k = out.memory.t().iter().position(|s| *s >= t - 1e-9).unwrap();
+    (2..5)
+        .map(|n| {
+            let q = out.memory.column(STATE, &format!("q{n}_rad")).unwrap()[k];
+            let goal = out
+                .memory
+                .column(REFERENCE, &format!("q_goal{n}_rad"))
+                .unwrap()[k];
+            (q - goal).abs()
+        })
+        .sum::<f64>()
+        .to_degrees()
+        / 3.0
+}
+
+#[test]
+fn pick_and_place_mrac_recovers_within_20_s_of_each_payload_event() {
+    let nominal = run_scenario("pick_place_paper_nominal");
+    let mrac = run_scenario("pick_place_mrac_mpc");
+    // 3 lb attached at 90 s and removed at 210 s; each hold is 10 s, so the end of the
+    // second hold after an event is 20 s after it.
+    let end = |t: f64| t + 20.0 - 0.01;
+    let (n, m) = (error_at(&nominal, end(90.0)), error_at(&mrac, end(90.0)));
+    assert!(
+        m < 1.0 && m < n,
+        "loaded: MRAC/MPC {m:.2}° vs nominal {n:.2}°"
+    );
+    // After the removal the nominal model is exact again; MRAC/MPC must unlearn to
+    // within a degree.
+    let m = error_at(&mrac, end(210.0));
+    assert!(m < 1.0, "put down: MRAC/MPC {m:.2}°");
+}
+
+/// Runs a sweep of `base` over `grid` (TOML lines) and checks every point: finished,
+/// not flagged oscillating, every link inside the ±120° joint range.
+fn envelope_holds(base: &str, grid: &str) -> usize {
+    let text = format!("base = \"scenarios/king_louie/{base}.toml\"\n[grid]\n{grid}\n");
+    let sweep = Sweep::parse(&text, base, Path::new("")).unwrap();
+    let table = sweep.run(None, None).unwrap();
+    let status = table.columns.iter().position(|c| c == "status").unwrap();
+    for row in &table.rows {
+        assert_eq!(row[status], "ok", "{base}: {row:?}");
+    }
+    let oscillating = table.column("oscillating").unwrap();
+    let payload = table.column("plant.payload_lb").unwrap();
+    for (i, o) in oscillating.iter().enumerate() {
+        assert_eq!(*o, 0.0, "{base}: {} lb flagged oscillating", payload[i]);
+        for n in 2..5 {
+            let peak = table.column(&format!("link{n}.peak_angle_rad")).unwrap()[i];
+            assert!(
+                peak.is_finite() && peak <= 120f64.to_radians(),
+                "{base}: {} lb, link {n} reached {:.1}°",
+                payload[i],
+                peak.to_degrees()
+            );
+        }
+    }
+    table.rows.len()
+}
+
+#[test]
+fn the_envelope_0_to_3_lb_has_no_limit_cycle_and_stays_in_range() {
+    let payloads = "\"plant.payload_lb\" = [0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0, \
+                    2.25, 2.5, 2.75, 3.0]";
+    let runs: usize = [
+        "steps_paper_nominal_3lb",
+        "steps_mrac_mpc_3lb",
+        "sine_paper_nominal_3lb",
+        "sine_mrac_mpc_3lb",
+    ]
+    .iter()
+    .map(|base| envelope_holds(base, payloads))
+    .sum();
+    assert_eq!(runs, 4 * 13);
+}
