@@ -1,11 +1,13 @@
-"""Tune the Grub's MRAC gains with Ray Tune: the adaptation gain Γ and the reference-model
+"""Tune the Grub's MRAC gains with Ray Tune: the adaptation time constant τ_a the designed
+gains Γ are sized for (``controller.mrac.adaptation_time_s``) and the reference-model
 rate α that minimise the mean q_goal error of MRAC/MPC over unknown payloads 0–3 lb.
 
     pip install "softctl[ray]" "ray[tune]"
     python examples/tune_mrac.py            # the full grid; prints the best gains
 
-Each trial runs the shipped scenario ``grub/table1_mrac_mpc`` once per payload (the
-closed loop in Rust, through the wheel) and reports the mean q_goal error in degrees.
+Each trial runs the shipped scenario ``grub/wrong_model_mrac_mpc`` (the controller's model
+identified without the payload) once per payload (the closed loop in Rust, through the
+wheel) and reports the mean q_goal error in degrees.
 """
 
 import math
@@ -13,11 +15,11 @@ import tempfile
 
 import softctl
 
-SCENARIO = "grub/table1_mrac_mpc"
+SCENARIO = "grub/wrong_model_mrac_mpc"
 
 
-def mean_goal_error_deg(gamma, alpha, payloads_lb, scenario=SCENARIO):
-    """Mean q_goal error (deg) of MRAC/MPC with gains Γ, α over the payloads."""
+def mean_goal_error_deg(tau, alpha, payloads_lb, scenario=SCENARIO):
+    """Mean q_goal error (deg) of MRAC/MPC with the gains for τ_a and α over the payloads."""
     errors = []
     for lb in payloads_lb:
         run = softctl.run(
@@ -25,7 +27,7 @@ def mean_goal_error_deg(gamma, alpha, payloads_lb, scenario=SCENARIO):
             log=False,
             overrides=[
                 f"plant.payload_lb={lb!r}",
-                f"controller.mrac.gamma={gamma!r}",
+                f"controller.mrac.adaptation_time_s={tau!r}",
                 f"controller.mrac.alpha_per_s={alpha!r}",
             ],
         )
@@ -33,8 +35,8 @@ def mean_goal_error_deg(gamma, alpha, payloads_lb, scenario=SCENARIO):
     return sum(errors) / len(errors)
 
 
-def tune_mrac(gammas, alphas, payloads_lb, storage=None):
-    """Grid search of Γ × α with Ray Tune; returns (best config, {(Γ, α): error})."""
+def tune_mrac(taus, alphas, payloads_lb, storage=None):
+    """Grid search of τ_a × α with Ray Tune; returns (best config, {(τ_a, α): error})."""
     import sys
 
     from ray import cloudpickle, tune
@@ -47,14 +49,14 @@ def tune_mrac(gammas, alphas, payloads_lb, storage=None):
     def trial(config):
         return {
             "mean_goal_error_deg": mean_goal_error_deg(
-                config["gamma"], config["alpha"], config["payloads_lb"]
+                config["tau"], config["alpha"], config["payloads_lb"]
             )
         }
 
     tuner = tune.Tuner(
         trial,
         param_space={
-            "gamma": tune.grid_search(list(gammas)),
+            "tau": tune.grid_search(list(taus)),
             "alpha": tune.grid_search(list(alphas)),
             "payloads_lb": list(payloads_lb),
         },
@@ -65,10 +67,10 @@ def tune_mrac(gammas, alphas, payloads_lb, storage=None):
     )
     results = tuner.fit()
     table = {
-        (r.config["gamma"], r.config["alpha"]): r.metrics["mean_goal_error_deg"] for r in results
+        (r.config["tau"], r.config["alpha"]): r.metrics["mean_goal_error_deg"] for r in results
     }
     best = results.get_best_result().config
-    return {"gamma": best["gamma"], "alpha": best["alpha"]}, table
+    return {"tau": best["tau"], "alpha": best["alpha"]}, table
 
 
 if __name__ == "__main__":
@@ -76,10 +78,10 @@ if __name__ == "__main__":
 
     ray.init(include_dashboard=False, log_to_driver=False)
     best, table = tune_mrac(
-        gammas=[1e-4, 3e-4, 1e-3, 3e-3],
+        taus=[3.0, 4.0, 6.0, 8.0, 16.0],
         alphas=[2.0, 5.0, 10.0],
         payloads_lb=[0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0],
     )
-    for (gamma, alpha), e in sorted(table.items(), key=lambda kv: kv[1]):
-        print(f"Γ = {gamma:g}, α = {alpha:g} 1/s: mean q_goal error {e:.3f}°")
+    for (tau, alpha), e in sorted(table.items(), key=lambda kv: kv[1]):
+        print(f"τ_a = {tau:g} s, α = {alpha:g} 1/s: mean q_goal error {e:.3f}°")
     print("best:", best)

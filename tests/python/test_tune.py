@@ -17,12 +17,12 @@ def test_ray_tune_finds_the_least_mean_goal_error_on_a_small_grid(tmp_path):
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         best, table = tune_mrac.tune_mrac(
-            gammas=[1e-4, 1e-3], alphas=[5.0], payloads_lb=[0.0, 3.0], storage=str(tmp_path)
+            taus=[4.0, 8.0], alphas=[5.0], payloads_lb=[0.0, 3.0], storage=str(tmp_path)
         )
     finally:
         ray.shutdown()
-    assert set(table) == {(1e-4, 5.0), (1e-3, 5.0)}
-    for (gamma, alpha), score in table.items():
-        assert score == tune_mrac.mean_goal_error_deg(gamma, alpha, [0.0, 3.0])
+    assert set(table) == {(4.0, 5.0), (8.0, 5.0)}
+    for (tau, alpha), score in table.items():
+        assert score == tune_mrac.mean_goal_error_deg(tau, alpha, [0.0, 3.0])
     least = min(table, key=table.get)
-    assert (best["gamma"], best["alpha"]) == least
+    assert (best["tau"], best["alpha"]) == least

@@ -86,7 +86,7 @@ proptest! {
     ) {
         let goals = Steps { goals: &[[0.0], [0.3], [-0.2]], hold: 0.5 };
         let settings = GrubMpcSettings {
-            mrac: path.map(|p| GrubMpcSettings::paper_mrac(0.05, p)),
+            mrac: path.map(|p| GrubMpcSettings::designed_mrac(&GrubMpcSettings::default().model, 0.05, p, softctl_adapt::stacks::grub::ADAPTATION_TIME_S)),
             ..GrubMpcSettings::default()
         };
         let mut mpc = GrubMpcStack::new(&settings).unwrap();
@@ -109,7 +109,7 @@ proptest! {
         let arm = KingLouie::default();
         let (x0, u0) = resting_state(&arm, &SVector::<f64, JOINTS>::zeros());
         let settings = CtMpcSettings {
-            mrac: path.map(|p| CtMpcSettings::designed_mrac(&KingLouie::default(), 0.01, p, false)),
+            mrac: path.map(|p| CtMpcSettings::designed_mrac(&KingLouie::default(), 0.01, p, false, softctl_adapt::stacks::king_louie::ADAPTATION_TIME_S)),
             ..CtMpcSettings::default()
         };
         let mut stack = CtMpcStack::new(&settings, &x0, &u0).unwrap();

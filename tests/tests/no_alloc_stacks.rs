@@ -102,10 +102,16 @@ fn the_shipped_grub_mrac_mpc_stack_with_rls_never_allocates() {
     let grub = loaded_grub();
     let h = 0.05;
     let mut stack = GrubMpcStack::new(&GrubMpcSettings {
-        mrac: Some(GrubMpcSettings::paper_mrac(h, OmegaPath::PredictionModel)),
+        mrac: Some(GrubMpcSettings::designed_mrac(
+            &GrubMpcSettings::default().model,
+            h,
+            OmegaPath::PredictionModel,
+            softctl_adapt::stacks::grub::ADAPTATION_TIME_S,
+        )),
         inertia_estimate: Some(InertiaEstimateSettings {
             model: grub,
             initial: 0.01,
+            sensor_dt: None,
         }),
         ..GrubMpcSettings::default()
     })
@@ -147,6 +153,7 @@ fn the_shipped_king_louie_mrac_ct_mpc_stack_never_allocates() {
                 h,
                 OmegaPath::Input,
                 false,
+                softctl_adapt::stacks::king_louie::ADAPTATION_TIME_S,
             )),
             ..CtMpcSettings::default()
         },
@@ -260,7 +267,14 @@ fn nan_bursts_and_a_stuck_sensor_never_reach_an_actuator() {
         Some(OmegaPath::Input),
     ] {
         let settings = GrubMpcSettings {
-            mrac: mrac.map(|p| GrubMpcSettings::paper_mrac(0.05, p)),
+            mrac: mrac.map(|p| {
+                GrubMpcSettings::designed_mrac(
+                    &GrubMpcSettings::default().model,
+                    0.05,
+                    p,
+                    softctl_adapt::stacks::grub::ADAPTATION_TIME_S,
+                )
+            }),
             ..GrubMpcSettings::default()
         };
         let mut stack = GrubMpcStack::new(&settings).unwrap();
@@ -279,6 +293,7 @@ fn nan_bursts_and_a_stuck_sensor_never_reach_an_actuator() {
                 0.01,
                 OmegaPath::PredictionModel,
                 false,
+                softctl_adapt::stacks::king_louie::ADAPTATION_TIME_S,
             )),
             ..CtMpcSettings::default()
         },

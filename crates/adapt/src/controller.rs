@@ -90,6 +90,14 @@ pub trait Controller<const NY: usize, const NU: usize, const NR: usize> {
         r: &dyn Reference<NR>,
     ) -> (SVector<f64, NU>, Self::Status);
 
+    /// A measurement taken between ticks, at time `t`, when the sensors sample faster
+    /// than the controller ticks (the runner's `sensor_dt`): estimators that run at the
+    /// sensor rate read it; the default ignores it. The tick's own measurement comes
+    /// with [`Controller::step`], not here.
+    fn observe(&mut self, t: f64, y: &SVector<f64, NY>) {
+        let _ = (t, y);
+    }
+
     /// Back to the state right after construction (adapted parameters included).
     fn reset(&mut self);
 

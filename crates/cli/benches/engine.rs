@@ -118,6 +118,7 @@ fn main() {
     let mpc_timing = Timing {
         dt_control: 0.05,
         substeps: 50,
+        sensor_substeps: 50,
         ticks: 1200,
     };
     for (name, mrac) in [
@@ -126,7 +127,14 @@ fn main() {
         ("Grub MRAC, Eq 12", Some(OmegaPath::Input)),
     ] {
         let mut stack = grub::GrubMpcStack::new(&grub::GrubMpcSettings {
-            mrac: mrac.map(|p| grub::GrubMpcSettings::paper_mrac(0.05, p)),
+            mrac: mrac.map(|p| {
+                grub::GrubMpcSettings::designed_mrac(
+                    &grub::GrubMpcSettings::default().model,
+                    0.05,
+                    p,
+                    softctl_adapt::stacks::grub::ADAPTATION_TIME_S,
+                )
+            }),
             ..Default::default()
         })
         .unwrap();
@@ -150,6 +158,7 @@ fn main() {
         Timing {
             dt_control: 0.01,
             substeps: 10,
+            sensor_substeps: 10,
             ticks: 6000,
         },
         noise,
@@ -201,6 +210,7 @@ fn main() {
                         0.01,
                         p,
                         false,
+                        softctl_adapt::stacks::king_louie::ADAPTATION_TIME_S,
                     )
                 }),
                 ..Default::default()
@@ -225,6 +235,7 @@ fn main() {
             Timing {
                 dt_control: 0.01,
                 substeps: 10,
+                sensor_substeps: 10,
                 ticks: 5000,
             },
             noise,
@@ -275,6 +286,7 @@ fn main() {
             Timing {
                 dt_control: 0.05,
                 substeps: 50,
+                sensor_substeps: 50,
                 ticks: 2000,
             },
             Vector2::repeat(5e-4),

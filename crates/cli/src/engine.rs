@@ -60,6 +60,10 @@ pub struct Timing {
     pub dt_control: f64,
     /// RK4 steps of the plant per control sample.
     pub substeps: usize,
+    /// RK4 steps of the plant per sensor sample: `substeps` when the sensors sample at
+    /// the control rate, a divisor of it when they sample faster (the samples between
+    /// ticks go to [`Controller::observe`]).
+    pub sensor_substeps: usize,
     /// Control ticks in the run.
     pub ticks: usize,
 }
@@ -672,7 +676,17 @@ where
                 &status_row,
             ],
         )?;
-        x = simulate_hold(&*plant, t, &x, &u, timing.dt_control, timing.substeps);
+        let every = timing.sensor_substeps.clamp(1, timing.substeps.max(1));
+        let samples = timing.substeps.max(1) / every;
+        let h = timing.dt_control / samples as f64;
+        for s in 0..samples {
+            let ts = t + s as f64 * h;
+            x = simulate_hold(&*plant, ts, &x, &u, h, every);
+            if s + 1 < samples {
+                let y = noise.corrupt(&plant.measure(&x));
+                controller.observe(ts + h, &y);
+            }
+        }
         if k % report_every == 0 {
             progress(k as f64 / timing.ticks as f64);
         }
@@ -756,6 +770,7 @@ mod tests {
         let timing = Timing {
             dt_control: 0.1,
             substeps: 20,
+            sensor_substeps: 20,
             ticks: 30,
         };
         let events = [Event {
@@ -795,5 +810,64 @@ mod tests {
             memory.column(MEASUREMENT, "y").unwrap()
         );
         assert_eq!(fractions.last(), Some(&1.0));
+    }
+
+    /// Feedthrough that also keeps what `observe` saw.
+    #[derive(Default)]
+    struct Observer(Vec<(f64, f64)>);
+    impl Controller<1, 1, 1> for Observer {
+        type Status = Seen;
+        fn step(
+            &mut self,
+            t: f64,
+            y: &SVector<f64, 1>,
+            r: &dyn Reference<1>,
+        ) -> (SVector<f64, 1>, Seen) {
+            (r.at(t), Seen(y[0]))
+        }
+        fn observe(&mut self, t: f64, y: &SVector<f64, 1>) {
+            self.0.push((t, y[0]));
+        }
+        fn reset(&mut self) {}
+    }
+
+    #[test]
+    fn faster_sensors_are_observed_between_ticks_without_changing_the_plant() {
+        let run_with = |sensor_substeps: usize| {
+            let mut plant = Lag { payload: 0.0 };
+            let mut memory = Memory::default();
+            let mut observer = Observer::default();
+            let timing = Timing {
+                dt_control: 0.1,
+                substeps: 20,
+                sensor_substeps,
+                ticks: 10,
+            };
+            run(
+                &mut plant,
+                Vector1::new(0.0),
+                timing,
+                &mut SensorNoise::new(Vector1::new(0.0), 1),
+                &mut observer,
+                &Vector1::new(1.0),
+                &[],
+                &topics(),
+                &mut memory,
+                &mut |_| {},
+            )
+            .unwrap();
+            (memory.column(STATE, "x").unwrap(), observer.0)
+        };
+        let (ticks_only, none) = run_with(20);
+        assert!(none.is_empty());
+        // 25 ms sensors: three samples between each pair of ticks, at the exact state.
+        let (x, seen) = run_with(5);
+        assert_eq!(x, ticks_only);
+        assert_eq!(seen.len(), 10 * 3);
+        for (i, (t, y)) in seen.iter().enumerate() {
+            let expected = (i / 3) as f64 * 0.1 + (i % 3 + 1) as f64 * 0.025;
+            assert!((t - expected).abs() < 1e-12, "{i}: {t}");
+            assert!((y - (1.0 - (-t).exp())).abs() < 1e-9, "{i}: {y}");
+        }
     }
 }

@@ -112,6 +112,11 @@ pub struct Rates {
     /// Plant RK4 step, s; must divide the controller's sample time (default 0.001).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub plant_dt_s: Option<f64>,
+    /// Sensor sample time, s: a whole number of plant steps dividing the controller's
+    /// sample time (default: the controller's; only the Grub's RLS estimate reads the
+    /// samples between ticks).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sensor_dt_s: Option<f64>,
 }
 is_empty_section!(Rates);
 
@@ -359,6 +364,10 @@ pub struct MracSection {
     /// Adaptation gain Γ (Eq 10).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gamma: Option<Gain>,
+    /// Time constant of the adaptation loop the designed Γ is sized for, s (instead of
+    /// `gamma`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adaptation_time_s: Option<f64>,
     /// Leakage σ (Eq 10).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sigma: Option<Gain>,
@@ -369,7 +378,8 @@ pub struct MracSection {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub follow_goal: Option<bool>,
     /// King Louie: the model Eq 14 reads its entries from: `"paper"` (the arm's Eq 1
-    /// form, default) or `"split"` (the MPC's own split, link 4's own gravity).
+    /// form), `"split"` (the MPC's own split, link 4's own gravity) or `"gravity"`
+    /// (the split's gravity alone; default).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub regressor: Option<RegressorChoice>,
     /// θ₀ inline, one row of parameters per link.

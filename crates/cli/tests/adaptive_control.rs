@@ -1,7 +1,8 @@
-//! Paper A's claims for King Louie, checked on the shipped scenarios: MRAC/MPC keeps
-//! its accuracy under a payload the controller was not told about (Table II), recovers
-//! after the payload is picked up and put down (the pick-and-place trial), and is
-//! stable over the paper's envelope (0–3 lb every 0.25 lb, steps and sine).
+//! Paper A's claims, checked on the shipped scenarios: MRAC/MPC keeps its accuracy
+//! under a payload the controller was not told about (King Louie's Table II, the Grub
+//! with a model identified without the payload), recovers after the payload is picked
+//! up and put down (the pick-and-place trial), and both robots are stable over the
+//! paper's envelope (0–3 lb every 0.25 lb; King Louie's steps and sine).
 
 use softctl_cli::engine::{REFERENCE, STATE};
 use softctl_cli::scenario::Override;
@@ -17,7 +18,12 @@ const SILENT: RunOptions = RunOptions {
 
 fn scenario(name: &str, sets: &[&str]) -> ScenarioFile {
     let sets: Vec<Override> = sets.iter().map(|s| s.parse().unwrap()).collect();
-    ScenarioFile::load(format!("scenarios/king_louie/{name}.toml"), &sets).unwrap()
+    let path = if name.contains('/') {
+        format!("scenarios/{name}.toml")
+    } else {
+        format!("scenarios/king_louie/{name}.toml")
+    };
+    ScenarioFile::load(path, &sets).unwrap()
 }
 
 fn run_scenario(name: &str) -> RunOutput {
@@ -84,10 +90,29 @@ fn pick_and_place_mrac_recovers_within_20_s_of_each_payload_event() {
     assert!(m < 1.0, "put down: MRAC/MPC {m:.2}°");
 }
 
+#[test]
+fn grub_with_a_model_identified_without_the_payload_mrac_beats_nominal() {
+    // Table I's Grub with 3 lb, the controller's model without the tip mass.
+    let nominal = run_scenario("grub/wrong_model_nominal");
+    let mrac = run_scenario("grub/wrong_model_mrac_mpc");
+    for metric in ["rms_error_rad", "goal_error_rad"] {
+        let (n, m) = (
+            nominal.metrics.get(metric).unwrap(),
+            mrac.metrics.get(metric).unwrap(),
+        );
+        assert!(m < n, "{metric}: MRAC/MPC {m} vs nominal {n}");
+    }
+}
+
 /// Runs a sweep of `base` over `grid` (TOML lines) and checks every point: finished,
 /// not flagged oscillating, every link inside the ±120° joint range.
 fn envelope_holds(base: &str, grid: &str) -> usize {
-    let text = format!("base = \"scenarios/king_louie/{base}.toml\"\n[grid]\n{grid}\n");
+    let path = if base.contains('/') {
+        format!("scenarios/{base}.toml")
+    } else {
+        format!("scenarios/king_louie/{base}.toml")
+    };
+    let text = format!("base = \"{path}\"\n[grid]\n{grid}\n");
     let sweep = Sweep::parse(&text, base, Path::new("")).unwrap();
     let table = sweep.run(None, None).unwrap();
     let status = table.columns.iter().position(|c| c == "status").unwrap();
@@ -98,8 +123,19 @@ fn envelope_holds(base: &str, grid: &str) -> usize {
     let payload = table.column("plant.payload_lb").unwrap();
     for (i, o) in oscillating.iter().enumerate() {
         assert_eq!(*o, 0.0, "{base}: {} lb flagged oscillating", payload[i]);
-        for n in 2..5 {
-            let peak = table.column(&format!("link{n}.peak_angle_rad")).unwrap()[i];
+        let grub = table.column("peak_angle_rad");
+        let links: Vec<(usize, f64)> = match &grub {
+            Some(peak) => vec![(1, peak[i])],
+            None => (2..5)
+                .map(|n| {
+                    (
+                        n,
+                        table.column(&format!("link{n}.peak_angle_rad")).unwrap()[i],
+                    )
+                })
+                .collect(),
+        };
+        for (n, peak) in links {
             assert!(
                 peak.is_finite() && peak <= 120f64.to_radians(),
                 "{base}: {} lb, link {n} reached {:.1}°",
@@ -125,4 +161,7 @@ fn the_envelope_0_to_3_lb_has_no_limit_cycle_and_stays_in_range() {
     .map(|base| envelope_holds(base, payloads))
     .sum();
     assert_eq!(runs, 4 * 13);
+    // The Grub, its model identified without the payload, nominal MPC and MRAC/MPC.
+    let grub = format!("\"controller.kind\" = [\"mpc\", \"mrac-mpc\"]\n{payloads}");
+    assert_eq!(envelope_holds("grub/wrong_model_nominal", &grub), 26);
 }

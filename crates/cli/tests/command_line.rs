@@ -131,6 +131,32 @@ fn every_bad_input_exits_two_naming_the_file_the_line_and_the_key() {
             Some(10),
         ),
         (
+            "a sensor rate nothing reads",
+            GOOD.replace("seed = 3", "seed = 3\n[rates]\nsensor_dt_s = 0.01"),
+            "rates.sensor_dt_s",
+            Some(4),
+        ),
+        (
+            "a sensor rate that does not divide the control rate",
+            GOOD.replace("seed = 3", "seed = 3\n[rates]\nsensor_dt_s = 0.03")
+                .replace(
+                    "kind = \"mpc\"",
+                    "kind = \"mpc\"\n[controller.rls]\ninitial_inertia_kg_m2 = 0.01",
+                ),
+            "rates.sensor_dt_s",
+            Some(4),
+        ),
+        (
+            "the gains given two ways",
+            GOOD.replace(
+                "kind = \"mpc\"",
+                "kind = \"mrac-mpc\"\n[controller.mrac]\ngamma = 1e-3\nadaptation_time_s = 4.0",
+            )
+            .replace("[controller.mpc]\nhorizon = 20\n", ""),
+            "controller.mrac.adaptation_time_s",
+            Some(11),
+        ),
+        (
             "goals outside the joint range",
             GOOD.replace("[0, 10]", "[0, 500]"),
             "reference.goals_deg[1]",

@@ -97,17 +97,27 @@ fn the_grub_experiments_give_the_readme_figures() {
     );
     figures(
         "grub/table1_mrac_mpc.toml",
-        &[(rms, 4.19, 2), (goal, 0.16, 2), (rise, 0.68, 2)],
+        &[(rms, 4.20, 2), (goal, 0.16, 2), (rise, 0.63, 2)],
     );
-    figures("grub/wrong_model_nominal.toml", &[(goal, 3.89, 2)]);
-    figures("grub/wrong_model_mrac_mpc.toml", &[(goal, 2.67, 2)]);
-    figures("grub/wrong_model_mrac_input.toml", &[(goal, 3.51, 2)]);
-    figures("grub/rls.toml", &[("inertia_estimate_kg_m2", 0.1014, 4)]);
+    figures(
+        "grub/wrong_model_nominal.toml",
+        &[(rms, 6.87, 2), (goal, 3.89, 2)],
+    );
+    figures(
+        "grub/wrong_model_mrac_mpc.toml",
+        &[(rms, 4.37, 2), (goal, 0.29, 2)],
+    );
+    figures(
+        "grub/wrong_model_mrac_input.toml",
+        &[(rms, 5.46, 2), (goal, 1.65, 2)],
+    );
+    figures("grub/rls.toml", &[("inertia_estimate_kg_m2", 0.1003, 4)]);
 }
 
 #[test]
-fn the_rls_inertia_ends_within_four_percent_over_five_seeds() {
-    // From a tenfold-low guess (0.01 kg·m²), 20 Hz samples, the truth 0.0999 kg·m².
+fn the_rls_inertia_is_within_five_percent_0_4_s_after_the_first_step_over_five_seeds() {
+    // From a tenfold-low guess (0.01 kg·m²), 100 Hz sensors under the 20 Hz MPC, the
+    // truth 0.0999 kg·m² (paper A: ±5 % within 0.4 s of the first step).
     for seed in 1..=5 {
         let seed = format!("seed={seed}");
         let out = run(
@@ -123,8 +133,13 @@ fn the_rls_inertia_ends_within_four_percent_over_five_seeds() {
             out.metrics.get("inertia_estimate_kg_m2").unwrap(),
             out.metrics.get("inertia_truth_kg_m2").unwrap(),
         );
+        let settle = out.metrics.get("inertia_settling_s").unwrap();
         assert!(
-            (est - truth).abs() < 0.04 * truth,
+            settle <= 0.4,
+            "{seed}: within ±5 % only {settle} s after the first step"
+        );
+        assert!(
+            (est - truth).abs() < 0.01 * truth,
             "{seed}: {est} vs {truth}"
         );
     }

@@ -153,11 +153,17 @@ pub struct InertiaEstimate {
     pole: f64,
 }
 
-/// Corner of the low-pass both sides of the RLS regression pass through, Hz (assumed,
-/// measured on the 3 lb Grub at 20 Hz: 4 Hz leaves a 3 % bias from the step
-/// responses' fast content, 1 Hz passes too little excitation through the gate; 1.5 Hz
-/// ends within 1.3–3.4 % over five seeds).
-pub const REGRESSION_CORNER_HZ: f64 = 1.5;
+/// Corner of the low-pass both sides of the RLS regression pass through, as a fraction
+/// of the sample rate (assumed, measured on the 3 lb Grub at 20 Hz: 4 Hz leaves a 3 %
+/// bias from the step responses' fast content, 1 Hz passes too little excitation
+/// through the gate; 1.5 Hz, i.e. 0.075 of the rate, ends within 1.3–3.4 % over five
+/// seeds), at most [`REGRESSION_CORNER_MAX_HZ`].
+pub const REGRESSION_CORNER_PER_RATE: f64 = 0.075;
+
+/// Largest corner of the regression's low-pass, Hz (assumed, measured with 100 Hz
+/// sensors: 3 Hz keeps every seed of 1–5 within ±5 % from the first step on and ends
+/// within 0.6 %; at 1.5 Hz seed 5 left the band until 0.55 s after the first step).
+pub const REGRESSION_CORNER_MAX_HZ: f64 = 3.0;
 
 impl InertiaEstimate {
     /// The estimate on a Grub `model` (whose tip-mass torque is known) sampled every
@@ -172,7 +178,11 @@ impl InertiaEstimate {
             h,
             history: [None; 5],
             filtered: [[0.0; 2]; 2],
-            pole: libm::exp(-2.0 * core::f64::consts::PI * REGRESSION_CORNER_HZ * h),
+            pole: libm::exp(
+                -2.0 * core::f64::consts::PI
+                    * (REGRESSION_CORNER_PER_RATE / h).min(REGRESSION_CORNER_MAX_HZ)
+                    * h,
+            ),
         })
     }
 
@@ -228,6 +238,10 @@ pub struct InertiaEstimateSettings {
     pub model: Grub,
     /// Initial guess, kg·m².
     pub initial: f64,
+    /// Sample time of the measurements it reads, s: the sensors' when they sample
+    /// faster than the controller ticks (each sample between ticks arrives through
+    /// [`Controller::observe`]); `None`, the controller's.
+    pub sensor_dt: Option<f64>,
 }
 
 fn estimate(
@@ -235,7 +249,11 @@ fn estimate(
     h: f64,
 ) -> Result<Option<InertiaEstimate>, AdaptError> {
     match settings {
-        Some(s) => Ok(Some(InertiaEstimate::new(&s.model, s.initial, h)?)),
+        Some(s) => Ok(Some(InertiaEstimate::new(
+            &s.model,
+            s.initial,
+            s.sensor_dt.unwrap_or(h),
+        )?)),
         None => Ok(None),
     }
 }
@@ -327,6 +345,12 @@ impl Controller<NY, NU, NR> for GrubPidStack {
         )
     }
 
+    fn observe(&mut self, _t: f64, y: &SVector<f64, NY>) {
+        if let Some(e) = &mut self.inertia {
+            e.update(y);
+        }
+    }
+
     fn reset(&mut self) {
         (self.pid, self.inertia) = self.initial.clone();
     }
@@ -393,20 +417,67 @@ impl Default for GrubMpcSettings {
     }
 }
 
+/// Static stiffness of the Grub's nominal MPC loop against a torque it does not model,
+/// N·m/rad: the sag per unmodelled torque (measured: with the controller's model
+/// without the tip mass, `grub/wrong_model_nominal`, the 3 lb payload's ≈1.2 N·m at
+/// 20° leaves 3.9° = 0.068 rad; assumed the same for other models, since the MPC's
+/// weights act on pressures, i.e. torques).
+pub const NOMINAL_LOOP_STIFFNESS: f64 = 17.5;
+
+/// Time constant of the Grub's MRAC adaptation loop, s (as King Louie's:
+/// [`crate::stacks::king_louie::ADAPTATION_TIME_S`]).
+pub const ADAPTATION_TIME_S: f64 = 4.0;
+
+/// Dead band of [`GrubMpcSettings::designed_mrac`], rad (0.3°: 3σ of the default IMU
+/// noise, 0.1°; paper A prints 1°).
+pub const DESIGNED_DEADBAND: f64 = 0.3 * core::f64::consts::PI / 180.0;
+
 impl GrubMpcSettings {
-    /// Paper A's MRAC on this stack with Ω on `path` (assumed gains, tuned by hand; the
-    /// paper gives none): Γ = 1e-3 for every parameter — Φ's entries are accelerations
-    /// of 10–300 rad/s² (a₁₃p⁺ reaches 270 at 20 psi), so Γ|Φ|², the integral gain from
-    /// q_err to Ω, is large already for small Γ, and the loop goes unstable near
-    /// Γ = 1e-2 —, σ = 0.05, and α = 5 1/s (95 % of a step in 0.6 s, about the loaded
-    /// MPC loop's own speed; slower references make q_err large exactly when the MPC
-    /// moves fastest).
-    pub fn paper_mrac(dt: f64, path: OmegaPath) -> MracSettings<GRUB_PARAMS, 1> {
+    /// Paper A's MRAC (Eq 7–13) on this stack with Ω on `path`, gains by design (paper
+    /// A tuned Γ by hand and prints none), for the controller's model `model`:
+    ///
+    /// - **What adapts.** Γ is non-zero on Eq 13's gravity entry `I⁻¹G` and its bias
+    ///   entry `1` only: an unknown payload adds a gravity torque (which `I⁻¹G` shapes,
+    ///   zero at upright) and a torque offset while the arm is held off upright (the
+    ///   bias). Γ on the entries of damping, stiffness and pressures (`a₁ⱼ xⱼ`, up to
+    ///   ≈300 rad/s²) acts as state feedback: the earlier uniform Γ = 1e-3 on all six
+    ///   made the loop go unstable near Γ = 1e-2 and left 2.67° with the model
+    ///   missing the tip mass.
+    /// - **How fast.** An acceleration error `δ − Ω` (model units) leaves the nominal
+    ///   loop a steady error `e = I (δ − Ω) / κ` with `κ` =
+    ///   [`NOMINAL_LOOP_STIFFNESS`]; Eq 10 then gives `Ω̇ = Γ Φ² e`, a lag of time
+    ///   constant `τ_a = κ / (I Γ Φ²)`. So `Γ_j = κ / (I τ_a Φ_j²)` with τ_a =
+    ///   [`ADAPTATION_TIME_S`], `Φ_bias = 1` and `Φ_gravity = G(20°)/I` (the steps'
+    ///   size): 438 and 1.3 for the model without the tip mass (I = 0.01), 44 and 0.24
+    ///   for paper A's I = 0.1. With Ω on the input (Eq 12) τ_a is four times longer,
+    ///   as on King Louie.
+    /// - σ = 0.05, α = 5 1/s (95 % of a step in 0.6 s, about the MPC loop's own
+    ///   speed), dead band [`DESIGNED_DEADBAND`].
+    ///
+    /// `adaptation_time` is τ_a, s ([`ADAPTATION_TIME_S`] by design; Eq 12 uses four
+    /// times it).
+    pub fn designed_mrac(
+        model: &Grub,
+        dt: f64,
+        path: OmegaPath,
+        adaptation_time: f64,
+    ) -> MracSettings<GRUB_PARAMS, 1> {
+        let inertia = model.inertia();
+        let tau = match path {
+            OmegaPath::Input => 4.0 * adaptation_time,
+            _ => adaptation_time,
+        };
+        let per = NOMINAL_LOOP_STIFFNESS / (inertia * tau);
+        let phi_gravity = model.gravity_torque(20f64.to_radians()) / inertia;
+        let mut gamma = SMatrix::<f64, GRUB_PARAMS, 1>::zeros();
+        gamma[4] = per / (phi_gravity * phi_gravity);
+        gamma[5] = per;
         MracSettings {
             dt,
             alpha: Vector1::new(5.0),
-            gamma: SMatrix::repeat(1e-3),
+            gamma,
             sigma: SMatrix::repeat(0.05),
+            deadband: DESIGNED_DEADBAND,
             path,
             ..MracSettings::default()
         }
@@ -585,6 +656,12 @@ impl Controller<NY, NU, NR> for GrubMpcStack {
                 inertia_estimate,
             },
         )
+    }
+
+    fn observe(&mut self, _t: f64, y: &SVector<f64, NY>) {
+        if let Some(e) = &mut self.inertia {
+            e.update(y);
+        }
     }
 
     fn reset(&mut self) {

@@ -254,19 +254,21 @@ impl CtMpcSettings {
     ///   0.2°; the dead band's job, not adapting on noise, needs only a few σ).
     /// - α = 1.5 1/s (≈2 s to 95 % of a step).
     ///
-    /// `follow_goal` for sine goals (paper A: q_ref = q_goal).
+    /// `follow_goal` for sine goals (paper A: q_ref = q_goal); `adaptation_time` is
+    /// τ_a, s ([`ADAPTATION_TIME_S`] by design).
     pub fn designed_mrac(
         model: &KingLouie,
         dt: f64,
         path: OmegaPath,
         follow_goal: bool,
+        adaptation_time: f64,
     ) -> MracSettings<KING_LOUIE_PARAMS, KING_LOUIE_LINKS> {
         let q = SVector::<f64, JOINTS>::zeros();
         let m = model.chain().mass_matrix(&q);
         let g = model.chain().gravity(&q);
         let tau = match path {
-            OmegaPath::Input => 4.0 * ADAPTATION_TIME_S,
-            _ => ADAPTATION_TIME_S,
+            OmegaPath::Input => 4.0 * adaptation_time,
+            _ => adaptation_time,
         };
         let mut gamma = Theta::zeros();
         for (l, &j) in LINKS.iter().enumerate() {

@@ -282,6 +282,7 @@ pub fn prepare(file: &ScenarioFile) -> Result<Prepared, RunError> {
     }
     let plant = truth(file).map_err(loc)?;
     let (dt, substeps) = rates(file, 0.05).map_err(loc)?;
+    let sensor_substeps = super::sensor_substeps(file, dt, substeps, false).map_err(loc)?;
     let r = &s.reference;
     let experiment = (|| -> Check<Experiment> {
         if r.kind != ReferenceKind::Table3 {
@@ -449,6 +450,7 @@ pub fn prepare(file: &ScenarioFile) -> Result<Prepared, RunError> {
         timing: Timing {
             dt_control: dt,
             substeps,
+            sensor_substeps,
             ticks,
         },
         noise,

@@ -174,6 +174,7 @@ fn inertia_estimate(file: &ScenarioFile, truth: &Grub) -> Check<Option<InertiaEs
             Ok(Some(InertiaEstimateSettings {
                 model: *truth,
                 initial: i0,
+                sensor_dt: file.scenario.rates.sensor_dt_s,
             }))
         }
         None => Ok(None),
@@ -262,7 +263,12 @@ fn mpc_settings(
         .map_err(loc)?;
     }
     if let Some(path) = omega_path(file).map_err(loc)? {
-        let mut mrac = GrubMpcSettings::paper_mrac(dt, path);
+        let tau = adaptation_time(
+            c.mrac.as_ref(),
+            softctl_adapt::stacks::grub::ADAPTATION_TIME_S,
+        )
+        .map_err(loc)?;
+        let mut mrac = GrubMpcSettings::designed_mrac(&s.model, dt, path, tau);
         if let Some(m) = &c.mrac {
             mrac_keys(&mut mrac, m).map_err(loc)?;
         }
@@ -270,6 +276,24 @@ fn mpc_settings(
         s.theta0 = theta0::<GRUB_PARAMS, 1>(file, depth)?;
     }
     Ok(s)
+}
+
+/// τ_a of the designed MRAC gains: `controller.mrac.adaptation_time_s`, else
+/// `default`; refused beside an explicit `gamma` (one way to give the gains).
+pub(super) fn adaptation_time(
+    m: Option<&crate::scenario::MracSection>,
+    default: f64,
+) -> Check<f64> {
+    let Some(t) = m.and_then(|m| m.adaptation_time_s) else {
+        return Ok(default);
+    };
+    if m.is_some_and(|m| m.gamma.is_some()) {
+        return Err(FieldError::new(
+            "controller.mrac.adaptation_time_s",
+            "give the gains one way: gamma or adaptation_time_s",
+        ));
+    }
+    positive("controller.mrac.adaptation_time_s", t)
 }
 
 /// Applies the scenario's MRAC keys to `mrac`.
@@ -348,6 +372,8 @@ pub fn prepare(file: &ScenarioFile, depth: usize) -> Result<Prepared, RunError> 
         _ => 0.05,
     };
     let (dt, substeps) = rates(file, default_dt).map_err(loc)?;
+    let sensor_substeps =
+        super::sensor_substeps(file, dt, substeps, c.rls.is_some()).map_err(loc)?;
     let (reference, natural) = joint_waveform::<1>(file).map_err(loc)?;
     let (length, ticks) = duration(file, natural.unwrap_or(f64::INFINITY), dt).map_err(loc)?;
     let events = events(file, length).map_err(loc)?;
@@ -403,6 +429,7 @@ pub fn prepare(file: &ScenarioFile, depth: usize) -> Result<Prepared, RunError> 
         timing: Timing {
             dt_control: dt,
             substeps,
+            sensor_substeps,
             ticks,
         },
         noise: Vector3::new(

@@ -259,7 +259,12 @@ fn settings(
     .map_err(loc)?;
     if let Some(path) = omega_path(file).map_err(loc)? {
         let sine = file.scenario.reference.kind == ReferenceKind::Sine;
-        let mut mrac = CtMpcSettings::designed_mrac(&s.model, dt, path, sine);
+        let tau = super::grub::adaptation_time(
+            c.mrac.as_ref(),
+            softctl_adapt::stacks::king_louie::ADAPTATION_TIME_S,
+        )
+        .map_err(loc)?;
+        let mut mrac = CtMpcSettings::designed_mrac(&s.model, dt, path, sine, tau);
         if let Some(m) = &c.mrac {
             mrac_keys(&mut mrac, m).map_err(loc)?;
             if let Some(r) = m.regressor {
@@ -299,6 +304,7 @@ pub fn prepare(file: &ScenarioFile, depth: usize) -> Result<Prepared, RunError> 
     }
     let (truth_payload, model_payload) = arm_payload(file).map_err(loc)?;
     let (dt, substeps) = rates(file, 0.01).map_err(loc)?;
+    let sensor_substeps = super::sensor_substeps(file, dt, substeps, false).map_err(loc)?;
     let (reference, natural) = joint_waveform::<NL>(file).map_err(loc)?;
     let (length, ticks) = duration(file, natural.unwrap_or(f64::INFINITY), dt).map_err(loc)?;
     let events = events(file, length).map_err(loc)?;
@@ -330,6 +336,7 @@ pub fn prepare(file: &ScenarioFile, depth: usize) -> Result<Prepared, RunError> 
         timing: Timing {
             dt_control: dt,
             substeps,
+            sensor_substeps,
             ticks,
         },
         noise: SVector::from_fn(|k, _| if k < JOINTS { rad } else { pa }),

@@ -464,6 +464,36 @@ fn rates(file: &ScenarioFile, default_control: f64) -> Check<(f64, usize)> {
     Ok((dt, n as usize))
 }
 
+/// Plant steps per sensor sample (`rates.sensor_dt_s`, default the control sample
+/// time `dt`, which `substeps` plant steps make); `reads` says whether the controller
+/// reads samples between ticks (else the key is refused as ignored).
+fn sensor_substeps(file: &ScenarioFile, dt: f64, substeps: usize, reads: bool) -> Check<usize> {
+    let Some(sensor) = file.scenario.rates.sensor_dt_s else {
+        return Ok(substeps);
+    };
+    unused(
+        !reads,
+        "rates.sensor_dt_s",
+        "by this controller (only the Grub's RLS estimate reads samples between ticks)",
+    )?;
+    let sensor = positive("rates.sensor_dt_s", sensor)?;
+    let plant = dt / substeps as f64;
+    let every = (sensor / plant).round();
+    let per_tick = substeps as f64 / every.max(1.0);
+    if every < 1.0
+        || (every * plant - sensor).abs() > 1e-9 * sensor
+        || (per_tick.round() - per_tick).abs() > 1e-9
+    {
+        return Err(FieldError::new(
+            "rates.sensor_dt_s",
+            format!(
+                "must be a whole number of plant steps ({plant} s) dividing the control sample time {dt} s"
+            ),
+        ));
+    }
+    Ok(every as usize)
+}
+
 /// The run's length and number of ticks from the reference's length `natural` (s).
 fn duration(file: &ScenarioFile, natural: f64, dt: f64) -> Check<(f64, usize)> {
     let d = match file.scenario.duration_s {

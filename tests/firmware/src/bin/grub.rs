@@ -1,6 +1,6 @@
 //! Paper A's Grub under MRAC/MPC (Eq 7), as the shipped `grub/table1_mrac_mpc`
 //! scenario builds it: the library's default MPC on the I = 0.1 kg·m² model at 20 Hz,
-//! `GrubMpcSettings::paper_mrac`, θ₀ = 0. The replay data carries the goals, the model's
+//! `GrubMpcSettings::designed_mrac` on that model, θ₀ = 0. The replay data carries the goals, the model's
 //! inertia and the measurements of a host run.
 
 #![no_std]
@@ -25,10 +25,16 @@ fn main() -> ! {
         goals: &goals[..n_goals],
         hold,
     };
+    let model = model_with_inertia(inertia);
     let settings = GrubMpcSettings {
-        model: model_with_inertia(inertia),
+        model,
         dt,
-        mrac: Some(GrubMpcSettings::paper_mrac(dt, OmegaPath::PredictionModel)),
+        mrac: Some(GrubMpcSettings::designed_mrac(
+            &model,
+            dt,
+            OmegaPath::PredictionModel,
+            softctl_adapt::stacks::grub::ADAPTATION_TIME_S,
+        )),
         ..GrubMpcSettings::default()
     };
     let stack: &'static mut GrubMpcStack = cortex_m::singleton!(: GrubMpcStack =
