@@ -169,9 +169,11 @@ def test_a_log_that_cannot_be_written_is_an_os_error(tmp_path):
 
 
 def test_a_python_loop_of_the_controller_reproduces_the_run():
-    # The default Grub scenario without sensor noise, 6 s: softctl.run against a loop
-    # of ctrl.step and Grub.simulate over the same 1 ms RK4 steps.
-    sets = ["duration_s=6.0", "noise.angle_deg=0.0", "noise.pressure_psi=0.0"]
+    # The default Grub scenario without sensor noise and with a truth equal to the
+    # model class (no joint errors), 6 s: softctl.run against a loop of ctrl.step and
+    # Grub.simulate over the same 1 ms RK4 steps.
+    sets = ["duration_s=6.0", "noise.angle_deg=0.0", "noise.pressure_psi=0.0",
+            "plant.stiffness_scale=1.0", "plant.torque_gain_scale=1.0", "plant.friction_nm=0.0"]
     run = softctl.run("grub/default", log=False, overrides=sets)
     ctrl = softctl.controller("grub/default", overrides=sets)
     assert ctrl.sizes == (3, 2, 1) and ctrl.dt == 0.05

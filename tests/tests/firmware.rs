@@ -14,13 +14,11 @@
 //! prints it. Where QEMU or the Cortex-M target is missing it says so and passes:
 //! `make firmware-tools` installs both.
 
-use softctl_adapt::stacks::king_louie::resting_state;
 use softctl_cli::engine::{INPUT, MEASUREMENT};
 use softctl_cli::robots::AnyController;
 use softctl_cli::scenario::{GoalRow, ScenarioFile};
 use softctl_plant::carr::{Carr, LengthScale, MUSCLES};
-use softctl_plant::king_louie::{KingLouie, JOINTS};
-use softctl_plant::units::{deg_to_rad, KG_PER_LB};
+use softctl_plant::units::deg_to_rad;
 use softctl_plant::Measured;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -188,15 +186,9 @@ fn king_louie_run(case: &Case) -> HostRun {
     // The payload is unknown to the controller: its model carries none.
     assert!(file.scenario.model.is_empty());
     config.push(0.0);
-    // At rest at the first goal with the pressures that hold the loaded arm there, as
-    // the runner starts it.
-    let mut truth = KingLouie::default();
-    truth.set_payload(file.scenario.plant.payload_lb.expect("a payload") * KG_PER_LB);
-    let mut q0 = nalgebra::SVector::<f64, JOINTS>::zeros();
-    for (l, &j) in softctl_adapt::stacks::king_louie::LINKS.iter().enumerate() {
-        q0[j] = goals[0][l];
-    }
-    let (x0, u0) = resting_state(&truth, &q0);
+    // At rest at the first goal with the pressures that hold the loaded truth arm
+    // there, where the runner starts it.
+    let (x0, u0) = softctl_cli::robots::king_louie::start(&file).unwrap();
     config.extend(x0.iter());
     config.extend(u0.iter());
     host_run(&file, case.ticks, |_| config)

@@ -334,6 +334,16 @@ fn plans(part: Part) -> Vec<Plan> {
                     "grub/table1_mrac_mpc",
                     &some(&[15.90, 2.10, 5.97]),
                 ),
+                row(
+                    "Nominal MPC, model without the tip mass (I = 0.01 kg·m²)",
+                    "grub/wrong_model_nominal",
+                    &[],
+                ),
+                row(
+                    "MRAC/MPC (Eq 7), model without the tip mass",
+                    "grub/wrong_model_mrac_mpc",
+                    &[],
+                ),
             ],
             notes: vec![],
         }],
@@ -806,6 +816,14 @@ fn c2(runs: &BTreeMap<Job, RunOutput>) -> Finding {
         get("grub/table1_mrac_mpc", "goal_error_rad"),
     );
     let better = rm < rn && qm < qn;
+    let (wn, wqn) = (
+        get("grub/wrong_model_nominal", "rms_error_rad"),
+        get("grub/wrong_model_nominal", "goal_error_rad"),
+    );
+    let (wm, wqm) = (
+        get("grub/wrong_model_mrac_mpc", "rms_error_rad"),
+        get("grub/wrong_model_mrac_mpc", "goal_error_rad"),
+    );
     Finding {
         id: "C2",
         claim: "Paper A Table I: MRAC/MPC tracks better than nominal MPC on the Grub with 3 lb \
@@ -817,9 +835,12 @@ fn c2(runs: &BTreeMap<Job, RunOutput>) -> Finding {
         },
         detail: format!(
             "RMS {rm:.2}° vs {rn:.2}°, q_goal {qm:.3}° vs {qn:.3}° (MRAC/MPC vs nominal). The \
-             simulated controller's model has the truth's structure and I = 0.1 kg·m² (truth \
-             0.0999), so nominal MPC leaves almost nothing for MRAC to correct, and MRAC/MPC \
-             tracks the slower reference model."
+             controller's model has I = 0.1 kg·m² (truth 0.0999) and the truth's joint differs \
+             from it (stiffness +10 %, torque constants −10 %, friction 0.05 N·m), but the \
+             20 Hz MPC absorbs that, so nominal MPC leaves little for MRAC to correct, and \
+             MRAC/MPC tracks the slower reference model. With the model identified without \
+             the payload (grub/wrong_model_*) MRAC/MPC wins on both: RMS {wm:.2}° vs {wn:.2}°, \
+             q_goal {wqm:.2}° vs {wqn:.2}°."
         ),
     }
 }
@@ -850,8 +871,8 @@ fn c3(runs: &BTreeMap<Job, RunOutput>) -> Finding {
              {:.2} / {:.2}): {:.0} % lower (paper {:.0} %), with Γ on each link's own gravity \
              entry only, sized for a 4 s adaptation time constant, and the linearised split \
              (both departures from the paper). Ω corrects the payload's gravity, not its \
-             inertia (link 2's triples with 3 lb): the fourth step swings link 2 to {:.0}° \
-             before it settles. The offset-free estimate (not the paper's) cuts the error by \
+             inertia (link 2's triples with 3 lb); link 2's largest angle is {:.0}° for goals \
+             within ±25°. The offset-free estimate (not the paper's) cuts the error by \
              {:.0} %.",
             me[0],
             me[1],
@@ -902,7 +923,7 @@ fn c4(runs: &BTreeMap<Job, RunOutput>) -> Finding {
         id: "C4",
         claim: "Paper A: in the pick-and-place trial MRAC/MPC recovers its accuracy after the \
                 unannounced 3 lb is attached and after it is removed.",
-        verdict: if m < 0.5 * n && m1 < 1.0 && m1 < n1 && m2 < 1.0 {
+        verdict: if m < 0.5 * n && m1 < 1.0 && m1 < n1 && m2 < 1.0 && m2 < n2 {
             Verdict::Reproduced
         } else {
             Verdict::NotReproduced
@@ -911,7 +932,7 @@ fn c4(runs: &BTreeMap<Job, RunOutput>) -> Finding {
             "Mean q_goal error over links 2–4 and all steps: MRAC/MPC {m:.2}°, nominal (Eq 6) \
              {n:.2}°; the offset-free estimate (not the paper's) {o:.2}°. 20 s after the \
              pick-up MRAC/MPC is {m1:.2}° off (nominal {n1:.2}°), 20 s after the put-down \
-             {m2:.2}° (nominal, whose model is exact again, {n2:.2}°)."
+             {m2:.2}° (nominal {n2:.2}°)."
         ),
     }
 }

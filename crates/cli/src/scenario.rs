@@ -151,9 +151,15 @@ pub struct PlantSection {
     /// CARR: footplate inertia about both axes, kg·m².
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub footplate_inertia_kg_m2: Option<f64>,
-    /// CARR: Coulomb friction torque, N·m.
+    /// Coulomb friction torque, N·m (Grub, King Louie: of each joint; CARR).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub friction_nm: Option<f64>,
+    /// Grub, King Louie: the truth's joint stiffness over the model's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stiffness_scale: Option<f64>,
+    /// Grub, King Louie: the truth's chamber torque constants over the model's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub torque_gain_scale: Option<f64>,
 }
 is_empty_section!(PlantSection);
 

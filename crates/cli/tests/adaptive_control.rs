@@ -84,10 +84,11 @@ fn pick_and_place_mrac_recovers_within_20_s_of_each_payload_event() {
         m < 1.0 && m < n,
         "loaded: MRAC/MPC {m:.2}° vs nominal {n:.2}°"
     );
-    // After the removal the nominal model is exact again; MRAC/MPC must unlearn to
-    // within a degree.
-    let m = error_at(&mrac, end(210.0));
-    assert!(m < 1.0, "put down: MRAC/MPC {m:.2}°");
+    let (n, m) = (error_at(&nominal, end(210.0)), error_at(&mrac, end(210.0)));
+    assert!(
+        m < 1.0 && m < n,
+        "put down: MRAC/MPC {m:.2}° vs nominal {n:.2}°"
+    );
 }
 
 #[test]

@@ -414,25 +414,46 @@ fn a_killed_run_leaves_its_log_readable_up_to_the_last_closed_chunk() {
 
 #[test]
 fn a_limit_cycle_is_flagged_in_the_metrics_and_the_output() {
-    // Paper A's Grub model (I = 0.1 kg·m², 3 lb) on a 1 lb truth limit-cycles at ±30°
-    // under nominal MPC; with the 3 lb it was built for, it settles.
-    let (code, out, err) = softctl(&[
-        "run",
-        "grub/table1_nominal",
-        "--no-log",
+    // Paper A's Grub model (I = 0.1 kg·m², 3 lb) on a 1 lb truth that is otherwise
+    // the model limit-cycles at ±32° under nominal MPC; with the 3 lb it was built for,
+    // it settles.
+    let same = [
         "--set",
-        "plant.payload_lb=1",
-    ]);
+        "plant.stiffness_scale=1",
+        "--set",
+        "plant.torque_gain_scale=1",
+        "--set",
+        "plant.friction_nm=0",
+    ];
+    let (code, out, err) = softctl(
+        &[
+            &[
+                "run",
+                "grub/table1_nominal",
+                "--no-log",
+                "--set",
+                "plant.payload_lb=1",
+            ][..],
+            &same,
+        ]
+        .concat(),
+    );
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("warning: sustained oscillation"), "{out}");
-    let (_, json, _) = softctl(&[
-        "run",
-        "grub/table1_nominal",
-        "--no-log",
-        "--json",
-        "--set",
-        "plant.payload_lb=1",
-    ]);
+    let (_, json, _) = softctl(
+        &[
+            &[
+                "run",
+                "grub/table1_nominal",
+                "--no-log",
+                "--json",
+                "--set",
+                "plant.payload_lb=1",
+            ][..],
+            &same,
+        ]
+        .concat(),
+    );
     let m: serde_json::Value = serde_json::from_str(json.trim()).unwrap();
     assert_eq!(m["metrics"]["oscillating"], 1.0);
     assert!(m["metrics"]["oscillation_rad"].as_f64().unwrap() > 20f64.to_radians());

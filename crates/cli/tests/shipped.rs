@@ -93,25 +93,25 @@ fn the_grub_experiments_give_the_readme_figures() {
     let rise = "rise_time_s";
     figures(
         "grub/table1_nominal.toml",
-        &[(rms, 4.00, 2), (goal, 0.16, 2), (rise, 0.33, 2)],
+        &[(rms, 3.86, 2), (goal, 0.12, 2), (rise, 0.29, 2)],
     );
     figures(
         "grub/table1_mrac_mpc.toml",
-        &[(rms, 4.20, 2), (goal, 0.16, 2), (rise, 0.63, 2)],
+        &[(rms, 4.24, 2), (goal, 0.11, 2), (rise, 0.72, 2)],
     );
     figures(
         "grub/wrong_model_nominal.toml",
-        &[(rms, 6.87, 2), (goal, 3.89, 2)],
+        &[(rms, 6.82, 2), (goal, 3.90, 2)],
     );
     figures(
         "grub/wrong_model_mrac_mpc.toml",
-        &[(rms, 4.37, 2), (goal, 0.29, 2)],
+        &[(rms, 4.35, 2), (goal, 0.18, 2)],
     );
     figures(
         "grub/wrong_model_mrac_input.toml",
-        &[(rms, 5.46, 2), (goal, 1.65, 2)],
+        &[(rms, 5.51, 2), (goal, 1.71, 2)],
     );
-    figures("grub/rls.toml", &[("inertia_estimate_kg_m2", 0.1003, 4)]);
+    figures("grub/rls.toml", &[("inertia_estimate_kg_m2", 0.1008, 4)]);
 }
 
 #[test]
@@ -151,33 +151,33 @@ fn the_king_louie_experiments_give_the_readme_figures() {
     let rows: [(&str, [f64; 3], [f64; 3]); 6] = [
         (
             "king_louie/steps_paper_nominal_0lb.toml",
-            [5.44, 4.08, 5.44],
-            [0.10, 0.04, 0.04],
+            [7.37, 4.98, 6.20],
+            [4.57, 2.58, 2.60],
         ),
         (
             "king_louie/steps_nominal_0lb.toml",
-            [6.55, 4.39, 5.45],
-            [0.15, 0.06, 0.06],
+            [6.78, 4.67, 5.86],
+            [0.14, 0.05, 0.06],
         ),
         (
             "king_louie/steps_mrac_mpc_0lb.toml",
-            [5.91, 4.71, 6.34],
-            [0.19, 0.04, 0.12],
+            [6.78, 5.63, 7.54],
+            [0.41, 0.47, 1.11],
         ),
         (
             "king_louie/steps_paper_nominal_3lb.toml",
-            [30.91, 17.83, 8.66],
-            [30.44, 17.31, 6.73],
+            [32.01, 17.77, 9.77],
+            [31.40, 17.05, 7.28],
         ),
         (
             "king_louie/steps_nominal_3lb.toml",
-            [7.60, 4.77, 5.48],
-            [0.39, 0.08, 0.08],
+            [7.17, 4.90, 5.86],
+            [0.45, 0.06, 0.07],
         ),
         (
             "king_louie/steps_mrac_mpc_3lb.toml",
-            [24.75, 10.48, 7.14],
-            [4.46, 2.56, 0.92],
+            [11.38, 7.40, 7.97],
+            [3.23, 1.69, 1.62],
         ),
     ];
     for (name, rms, goal) in rows {
@@ -197,11 +197,11 @@ fn the_king_louie_experiments_give_the_readme_figures() {
     for (name, goal, digits) in [
         (
             "king_louie/pick_place_paper_nominal.toml",
-            [11.14, 6.33, 2.49],
+            [14.63, 8.14, 4.76],
             2,
         ),
-        ("king_louie/pick_place_nominal.toml", [0.31, 0.08, 0.05], 2),
-        ("king_louie/pick_place_mrac_mpc.toml", [0.83, 1.09, 0.56], 2),
+        ("king_louie/pick_place_nominal.toml", [0.39, 0.08, 0.05], 2),
+        ("king_louie/pick_place_mrac_mpc.toml", [0.87, 0.81, 1.32], 2),
     ] {
         let keys: Vec<String> = (2..5).map(|n| l(n, "goal_error_rad")).collect();
         let expected: Vec<(&str, f64, usize)> = keys

@@ -37,11 +37,19 @@ pub struct AntagonisticJoint {
     pub stiffness: f64,
     /// K_d: joint damping, N·m·s/rad.
     pub damping: f64,
+    /// Coulomb friction of the joint, N·m, smoothed over [`FRICTION_SMOOTHING`]
+    /// (`−F tanh(q̇ / v_s)`); 0 in every model (paper A's Eq 1 has none).
+    pub friction: f64,
     /// Lowest commandable chamber pressure, Pa gauge.
     pub p_min: f64,
     /// Highest commandable chamber pressure, Pa gauge.
     pub p_max: f64,
 }
+
+/// Joint speed over which Coulomb friction reaches 76 % (tanh 1) of its value, rad/s
+/// (assumed: smooth enough that RK4 at 1 kHz stays stable on the lightest link, King
+/// Louie's link 4 with 3 mN·m² of inertia; a fabric joint's friction is soft anyway).
+pub const FRICTION_SMOOTHING: f64 = 0.2;
 
 /// Chamber pressure range of the paper's hardware: 0–20 psig (paper A, Section II
 /// hardware facts).
@@ -74,6 +82,7 @@ impl AntagonisticJoint {
             beta_minus: KL_BETA[index],
             stiffness: KL_STIFFNESS,
             damping: KL_DAMPING,
+            friction: 0.0,
             p_min: 0.0,
             p_max: PAPER_P_MAX_PA,
         }
@@ -94,9 +103,15 @@ impl AntagonisticJoint {
         self.gamma_plus() * p_plus - self.gamma_minus() * p_minus
     }
 
-    /// Passive torque of the joint's stiffness and damping, `−K_p q − K_d q̇`.
+    /// Passive torque of the joint's stiffness, damping and friction,
+    /// `−K_p q − K_d q̇ − F tanh(q̇ / v_s)`.
     pub fn passive_torque(&self, q: f64, qd: f64) -> f64 {
-        -self.stiffness * q - self.damping * qd
+        let friction = if self.friction == 0.0 {
+            0.0
+        } else {
+            self.friction * libm::tanh(qd / FRICTION_SMOOTHING)
+        };
+        -self.stiffness * q - self.damping * qd - friction
     }
 
     /// The commanded pressure the valve can realise.

@@ -62,6 +62,10 @@ pub fn display_name(kind: ControllerKind) -> &'static str {
     }
 }
 
+/// The Grub truth's joint friction, N·m (assumed: ≈2 % of the chamber torque at the
+/// 3 lb payload's holding pressure, as King Louie's [`super::king_louie`] joints).
+const TRUTH_FRICTION_NM: f64 = 0.05;
+
 fn truth(file: &ScenarioFile) -> Check<Grub> {
     let p = &file.scenario.plant;
     unused(
@@ -84,7 +88,6 @@ fn truth(file: &ScenarioFile) -> Check<Grub> {
         "plant.footplate_inertia_kg_m2",
         "by the Grub",
     )?;
-    unused(p.friction_nm.is_some(), "plant.friction_nm", "by the Grub")?;
     let mut params = GrubParams {
         payload: payload("plant", p.payload_kg, p.payload_lb)?.unwrap_or(PAPER_PAYLOAD_KG),
         ..GrubParams::default()
@@ -92,6 +95,7 @@ fn truth(file: &ScenarioFile) -> Check<Grub> {
     if let Some(k) = p.stiffness_nm_per_rad {
         params.joint.stiffness = non_negative("plant.stiffness_nm_per_rad", k)?;
     }
+    super::hardware_errors(file, TRUTH_FRICTION_NM, &mut params.joint)?;
     if let Some(m) = p.link_mass_kg {
         let m = positive("plant.link_mass_kg", m)?;
         let l = params.tip_distance;

@@ -96,7 +96,7 @@ use softctl_adapt::stacks::king_louie::{
     HORIZON, LINKS, NL,
 };
 use softctl_adapt::{Reference, Telemetry};
-use softctl_plant::king_louie::{CouplingSplit, KingLouie, JOINTS, STATES};
+use softctl_plant::king_louie::{CouplingSplit, KingLouie, INPUTS, JOINTS, STATES};
 use softctl_plant::noise::SensorNoise;
 use softctl_plant::units::{deg_to_rad, PA_PER_PSI};
 
@@ -105,6 +105,7 @@ use softctl_plant::units::{deg_to_rad, PA_PER_PSI};
 pub struct Prepared {
     plant: KingLouie,
     x0: SVector<f64, STATES>,
+    u0: SVector<f64, INPUTS>,
     stack: Box<CtMpcStack>,
     mrac: bool,
     controller: &'static str,
@@ -145,7 +146,6 @@ fn arm_payload(file: &ScenarioFile) -> Check<(f64, f64)> {
             p.footplate_inertia_kg_m2.is_some(),
             "plant.footplate_inertia_kg_m2",
         ),
-        (p.friction_nm.is_some(), "plant.friction_nm"),
         (s.model.inertia_kg_m2.is_some(), "model.inertia_kg_m2"),
         (s.model.inertia_from.is_some(), "model.inertia_from"),
         (s.noise.encoder_rad.is_some(), "noise.encoder_rad"),
@@ -281,6 +281,31 @@ fn settings(
     Ok(s)
 }
 
+/// King Louie's truth joint friction, N·m (assumed: ≈1 % of a joint's 27 N·m chamber
+/// torque range; no public measurement).
+const TRUTH_FRICTION_NM: f64 = 0.2;
+
+/// The scenario's truth arm carrying `payload` kg: the public joints with the truth's
+/// errors ([`super::hardware_errors`]).
+fn truth(file: &ScenarioFile, payload: f64) -> Check<KingLouie> {
+    let mut params = softctl_plant::king_louie::KingLouieParams::default();
+    for joint in params.joints.iter_mut() {
+        super::hardware_errors(file, TRUTH_FRICTION_NM, joint)?;
+    }
+    let mut arm = KingLouie::new(params);
+    arm.set_payload(payload);
+    Ok(arm)
+}
+
+/// Where the scenario's run starts: the truth's state at rest at the first goal and
+/// the chamber commands that hold it there (what the controller starts from).
+pub fn start(
+    file: &ScenarioFile,
+) -> Result<(SVector<f64, STATES>, SVector<f64, INPUTS>), RunError> {
+    let prepared = prepare(file, 0)?;
+    Ok((prepared.x0, prepared.u0))
+}
+
 /// Checks the scenario and builds its plant, controller and reference.
 pub fn prepare(file: &ScenarioFile, depth: usize) -> Result<Prepared, RunError> {
     let loc = |e: FieldError| RunError::from(file.locate(e));
@@ -311,8 +336,7 @@ pub fn prepare(file: &ScenarioFile, depth: usize) -> Result<Prepared, RunError> 
     let angle = non_negative("noise.angle_deg", s.noise.angle_deg.unwrap_or(0.1)).map_err(loc)?;
     let pressure =
         non_negative("noise.pressure_psi", s.noise.pressure_psi.unwrap_or(0.05)).map_err(loc)?;
-    let mut plant = KingLouie::default();
-    plant.set_payload(truth_payload);
+    let plant = truth(file, truth_payload).map_err(loc)?;
     // At rest at the first goal, with the pressures that hold it there.
     let g0 = reference.at(0.0);
     let mut q0 = SVector::<f64, JOINTS>::zeros();
@@ -329,6 +353,7 @@ pub fn prepare(file: &ScenarioFile, depth: usize) -> Result<Prepared, RunError> 
     Ok(Prepared {
         plant,
         x0,
+        u0,
         stack: Box::new(stack),
         mrac: settings.mrac.is_some(),
         controller: display_name(kind),
@@ -436,6 +461,7 @@ pub fn run(
     let Prepared {
         mut plant,
         x0,
+        u0: _,
         mut stack,
         mrac,
         controller,

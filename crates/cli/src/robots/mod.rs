@@ -494,6 +494,33 @@ fn sensor_substeps(file: &ScenarioFile, dt: f64, substeps: usize, reads: bool) -
     Ok(every as usize)
 }
 
+/// What the truth's joints have and the controller's model lacks (Grub and King
+/// Louie; `plant.stiffness_scale`, `plant.torque_gain_scale`, `plant.friction_nm`).
+/// Defaults (assumed, of the size identification leaves and fabric joints have; paper A
+/// notes that a re-inflated arm "settles in slightly different positions", so its
+/// constants drift between identifications): stiffness 10 % above the model's,
+/// chamber torque constants 10 % below, and Coulomb friction `friction` N·m.
+fn hardware_errors(
+    file: &ScenarioFile,
+    friction: f64,
+    joint: &mut softctl_plant::joint::AntagonisticJoint,
+) -> Check<()> {
+    let p = &file.scenario.plant;
+    let scale = |key: &str, v: Option<f64>, default: f64| -> Check<f64> {
+        let v = v.unwrap_or(default);
+        if !(v.is_finite() && (0.5..=2.0).contains(&v)) {
+            return Err(FieldError::new(key, format!("must be in 0.5–2, got {v}")));
+        }
+        Ok(v)
+    };
+    joint.stiffness *= scale("plant.stiffness_scale", p.stiffness_scale, 1.1)?;
+    let gain = scale("plant.torque_gain_scale", p.torque_gain_scale, 0.9)?;
+    joint.torque_per_psi_plus *= gain;
+    joint.torque_per_psi_minus *= gain;
+    joint.friction = non_negative("plant.friction_nm", p.friction_nm.unwrap_or(friction))?;
+    Ok(())
+}
+
 /// The run's length and number of ticks from the reference's length `natural` (s).
 fn duration(file: &ScenarioFile, natural: f64, dt: f64) -> Check<(f64, usize)> {
     let d = match file.scenario.duration_s {
