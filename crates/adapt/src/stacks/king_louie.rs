@@ -238,7 +238,7 @@ impl CtMpcSettings {
     ///   `Ω̇ = Γ Φ² e = (Γ Φ²/k)(δ − Ω)`, a first-order lag of time constant
     ///   `τ_a = k/(Γ Φ²)`. So `Γ_l = K_p / (M_ll τ_a Φ_l²) = K_p M_ll / (τ_a G_l²)` with
     ///   `M` and `G` of `model` at `q = 0` and τ_a = [`ADAPTATION_TIME_S`]: 0.022 / 0.039
-    ///   / 0.11 for the default arm (2–8× faster adaptation oscillated on the 3 lb steps;
+    ///   / 0.11 for the default arm (2–8× faster adaptation oscillated on the 3 lb steps with a truth equal to the model;
     ///   2× slower left 30 % more error after a 10 s hold).
     /// - With Ω on the input (Eq 12, [`OmegaPath::Input`]) the MPC does not know Ω and
     ///   answers it as a disturbance, so the loop needs a slower adaptation: τ_a is four
