@@ -133,6 +133,7 @@ fn host_run(
         out_dir: None,
         no_log: true,
         live: None,
+        keep_ticks: true,
     };
     let run = softctl_cli::run(file, &options).unwrap_or_else(|e| panic!("{e}"));
     assert!(

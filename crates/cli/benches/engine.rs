@@ -310,9 +310,11 @@ fn main() {
             out_dir: Some(dir.clone()),
             no_log: false,
             live: None,
+            keep_ticks: false,
         };
         let silent = RunOptions {
             no_log: true,
+            keep_ticks: false,
             ..logged.clone()
         };
         // One run first: CARR's identification is cached per process, as in a table.

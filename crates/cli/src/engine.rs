@@ -186,6 +186,16 @@ impl Memory {
         let n = self.topics[topic].fields.len();
         &self.data[topic][tick * n..(tick + 1) * n]
     }
+
+    /// Feeds every tick to `sink` as the run did: open, the rows, close.
+    pub fn replay(&self, sink: &mut dyn Sink) -> Result<(), LogError> {
+        sink.open(&self.topics)?;
+        for (k, t) in self.t.iter().enumerate() {
+            let rows: Vec<&[f64]> = (0..self.topics.len()).map(|i| self.row(i, k)).collect();
+            sink.write(*t, &rows)?;
+        }
+        sink.close()
+    }
 }
 
 impl Memory {

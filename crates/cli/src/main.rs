@@ -256,6 +256,7 @@ fn real_main(command: Command) -> Result<(), Failure> {
                     speed,
                     ..Default::default()
                 }),
+                keep_ticks: false,
             };
             for s in &scenarios {
                 if let Some(p) = softctl_cli::robots::log_path_of(s, &options) {
@@ -279,7 +280,7 @@ fn real_main(command: Command) -> Result<(), Failure> {
                 match r {
                     Ok(out) if json => say!("{}", json_line(&out)),
                     Ok(out) => {
-                        print_run(&out, default);
+                        print_run(&out);
                         if default {
                             defaults.push(out);
                         }
@@ -330,7 +331,7 @@ fn real_main(command: Command) -> Result<(), Failure> {
                             v["damage"] = r.damage.clone().into();
                             say!("{v}");
                         } else {
-                            print_run(&r.run, false);
+                            print_run(&r.run);
                             match &r.damage {
                                 None => say!("  read {} messages, to the end", r.messages),
                                 Some(d) => say!(
@@ -589,7 +590,7 @@ fn json_line(out: &RunOutput) -> String {
         "name": out.name,
         "robot": out.robot.name(),
         "controller": out.controller,
-        "ticks": out.memory.len(),
+        "ticks": out.ticks,
         "metrics": metrics,
         "log": out.log.as_ref().map(|p| p.display().to_string()),
     })
@@ -634,14 +635,11 @@ fn print_side_by_side(runs: &[RunOutput]) {
     });
 }
 
-fn print_run(out: &RunOutput, with_trajectory: bool) {
+fn print_run(out: &RunOutput) {
     let m = |k: &str| out.metrics.get(k).unwrap_or(f64::NAN);
     match out.robot {
         RobotKind::Grub => {
             say!("{}: Grub, {}", out.name, out.controller);
-            if with_trajectory {
-                print_grub_trajectory(out);
-            }
             say!(
                 "  steps {}: RMS error {:.2} deg, q_goal error {:.2} deg, 95% rise time {:.2} s, solver failures {}",
                 m("steps"),
@@ -735,33 +733,6 @@ fn print_run(out: &RunOutput, with_trajectory: bool) {
         say!(
             "  log: {} (open in Foxglove, or read with the mcap Python package)",
             p.display()
-        );
-    }
-}
-
-fn print_grub_trajectory(out: &RunOutput) {
-    use softctl_cli::engine::{INPUT, REFERENCE, STATE};
-    let psi = softctl_plant::units::PA_PER_PSI;
-    let col = |topic, f| out.memory.column(topic, f).unwrap_or_default();
-    let (goal, q) = (col(REFERENCE, "q_goal_rad"), col(STATE, "q_rad"));
-    let (pp, pm) = (col(INPUT, "p_plus_des_pa"), col(INPUT, "p_minus_des_pa"));
-    say!(
-        "{:>8} {:>10} {:>10} {:>10} {:>10}",
-        "t_s",
-        "goal_deg",
-        "q_deg",
-        "p+_psi",
-        "p-_psi"
-    );
-    let every = (1.0 / out.dt_control).round().max(1.0) as usize;
-    for k in (0..out.memory.len()).step_by(every) {
-        say!(
-            "{:>8.1} {:>10.2} {:>10.2} {:>10.2} {:>10.2}",
-            out.memory.t()[k],
-            rad_to_deg(goal[k]),
-            rad_to_deg(q[k]),
-            pp[k] / psi,
-            pm[k] / psi
         );
     }
 }

@@ -250,6 +250,19 @@ pub fn of_run(
     memory: &Memory,
     inputs: &MetricsInputs,
 ) -> Metrics {
+    let mut online = OnlineMetrics::new(robot, inputs);
+    // An in-memory accumulator: nothing to fail.
+    let _ = memory.replay(&mut online);
+    online.finish()
+}
+
+/// [`of_run`] computed on whole columns ([`grub`], [`king_louie`], [`carr`]): the
+/// reference the online [`OnlineMetrics`] is tested against.
+pub fn of_run_batch(
+    robot: crate::scenario::RobotKind,
+    memory: &Memory,
+    inputs: &MetricsInputs,
+) -> Metrics {
     use crate::scenario::RobotKind;
     let failures = solver_failures(memory);
     match robot {
@@ -465,6 +478,533 @@ pub fn carr(memory: &Memory, start: f64, failures: usize, goal_frequency: f64) -
     );
     out.push("solver_failures", failures as f64);
     out
+}
+
+// ---------------------------------------------------------------------------------
+// The same metrics while the run goes, in bounded memory
+// ---------------------------------------------------------------------------------
+
+/// [`step_metrics`] one sample at a time, to the bit. It keeps the sums, the current
+/// step's first and last samples and the step's running-maximum and running-minimum
+/// records (each sample that beats every earlier one): the first sample to reach any
+/// level is one of them, so the rise time of the finished step is exact. Memory is the
+/// number of records, a few hundred for a settling step, not the run's length.
+#[derive(Clone, Debug)]
+pub struct StepAccumulator {
+    dt: f64,
+    n: usize,
+    sum_sq: f64,
+    start: usize,
+    q0: f64,
+    last: Option<(f64, f64)>,
+    highs: Vec<(usize, f64)>,
+    lows: Vec<(usize, f64)>,
+    goal_errors: (f64, usize),
+    rises: (f64, usize),
+}
+
+impl StepAccumulator {
+    /// An accumulator for samples every `dt` s.
+    pub fn new(dt: f64) -> Self {
+        StepAccumulator {
+            dt,
+            n: 0,
+            sum_sq: 0.0,
+            start: 0,
+            q0: f64::NAN,
+            last: None,
+            highs: Vec::new(),
+            lows: Vec::new(),
+            goal_errors: (0.0, 0),
+            rises: (0.0, 0),
+        }
+    }
+
+    /// The next sample: goal and angle.
+    pub fn push(&mut self, goal: f64, q: f64) {
+        let k = self.n;
+        match self.last {
+            None => self.begin(0, q),
+            Some((previous, _)) if goal != previous => {
+                self.close();
+                self.begin(k, q);
+            }
+            Some(_) => {}
+        }
+        if !q.is_nan() {
+            if self.highs.last().is_none_or(|&(_, m)| q > m) {
+                self.highs.push((k, q));
+            }
+            if self.lows.last().is_none_or(|&(_, m)| q < m) {
+                self.lows.push((k, q));
+            }
+        }
+        self.sum_sq += (goal - q) * (goal - q);
+        self.last = Some((goal, q));
+        self.n += 1;
+    }
+
+    fn begin(&mut self, k: usize, q: f64) {
+        self.start = k;
+        self.q0 = q;
+        self.highs.clear();
+        self.lows.clear();
+    }
+
+    /// Ends the current step at the last sample pushed.
+    fn close(&mut self) {
+        let Some((goal, qf)) = self.last else {
+            return;
+        };
+        self.goal_errors.0 += (goal - qf).abs();
+        self.goal_errors.1 += 1;
+        let q0 = self.q0;
+        if (qf - q0).abs() <= 1e-9 {
+            return;
+        }
+        let target = q0 + 0.95 * (qf - q0);
+        let first = if qf > q0 {
+            self.highs.iter().find(|&&(_, v)| v >= target)
+        } else {
+            self.lows.iter().find(|&&(_, v)| v <= target)
+        };
+        if let Some(&(k, _)) = first {
+            self.rises.0 += (k - self.start) as f64 * self.dt;
+            self.rises.1 += 1;
+        }
+    }
+
+    /// The metrics of the samples so far.
+    pub fn finish(&self) -> StepMetrics {
+        let mut done = self.clone();
+        done.close();
+        let mean = |(sum, n): (f64, usize)| if n == 0 { f64::NAN } else { sum / n as f64 };
+        StepMetrics {
+            rms: if done.n == 0 {
+                f64::NAN
+            } else {
+                (done.sum_sq / done.n as f64).sqrt()
+            },
+            goal_error: mean(done.goal_errors),
+            rise_time: mean(done.rises),
+            steps: done.goal_errors.1,
+        }
+    }
+}
+
+/// [`oscillation_amplitude`] one sample at a time, to the bit: both of its windowings
+/// (each step's hold, and 10 s windows) are evaluated as the windows close, from a
+/// ring of the last 5 s of the error, and the one the whole run calls for (a
+/// piecewise-constant goal or not) is picked at the end.
+#[derive(Clone, Debug)]
+pub struct OscillationAccumulator {
+    dt: f64,
+    goal_frequency: f64,
+    tail_max: usize,
+    window: usize,
+    n: usize,
+    changes: usize,
+    previous_goal: f64,
+    ring: std::collections::VecDeque<f64>,
+    step_start: usize,
+    fixed_start: usize,
+    worst_steps: f64,
+    worst_fixed: f64,
+}
+
+impl OscillationAccumulator {
+    /// An accumulator for samples every `dt` s tracking a goal of `goal_frequency` Hz.
+    pub fn new(dt: f64, goal_frequency: f64) -> Self {
+        let tail_max = (5.0 / dt).round() as usize;
+        OscillationAccumulator {
+            dt,
+            goal_frequency,
+            tail_max,
+            window: ((10.0 / dt).round() as usize).max(4),
+            n: 0,
+            changes: 0,
+            previous_goal: f64::NAN,
+            ring: std::collections::VecDeque::with_capacity(tail_max),
+            step_start: 0,
+            fixed_start: 0,
+            worst_steps: 0.0,
+            worst_fixed: 0.0,
+        }
+    }
+
+    /// The next sample: goal and output.
+    pub fn push(&mut self, goal: f64, y: f64) {
+        let k = self.n;
+        if k > 0 {
+            if goal != self.previous_goal {
+                self.changes += 1;
+                self.worst_steps = self.worst_steps.max(self.amplitude(self.step_start, k));
+                self.step_start = k;
+            }
+            if k.is_multiple_of(self.window) {
+                self.worst_fixed = self.worst_fixed.max(self.amplitude(self.fixed_start, k));
+                self.fixed_start = k;
+            }
+        }
+        if self.tail_max > 0 {
+            if self.ring.len() == self.tail_max {
+                self.ring.pop_front();
+            }
+            self.ring.push_back(goal - y);
+        }
+        self.previous_goal = goal;
+        self.n += 1;
+    }
+
+    /// The oscillation amplitude of the window `[start, end)`, which ends at the last
+    /// sample pushed (0 if it does not count as one).
+    fn amplitude(&self, start: usize, end: usize) -> f64 {
+        let tail = ((end - start) / 2).min(self.tail_max);
+        if tail < 4 {
+            return 0.0;
+        }
+        let e = self.ring.range(self.ring.len() - tail..);
+        if !e.clone().all(|v| v.is_finite()) {
+            return 0.0;
+        }
+        let mean = e.clone().sum::<f64>() / tail as f64;
+        let (lo, hi) = e
+            .clone()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(v - mean), hi.max(v - mean))
+            });
+        let amplitude = (hi - lo) / 2.0;
+        let band = amplitude / 2.0;
+        let mut side = 0i8;
+        let mut crossings = 0usize;
+        for v in e {
+            let d = v - mean;
+            let s = if d > band {
+                1
+            } else if d < -band {
+                -1
+            } else {
+                0
+            };
+            if s != 0 && s != side {
+                if side != 0 {
+                    crossings += 1;
+                }
+                side = s;
+            }
+        }
+        let from_goal = 2.0 * self.goal_frequency * tail as f64 * self.dt;
+        if crossings >= 4 && crossings as f64 >= 3.0 * from_goal {
+            amplitude
+        } else {
+            0.0
+        }
+    }
+
+    /// The amplitude over the samples so far.
+    pub fn finish(&self) -> f64 {
+        if self.n < 4 {
+            return 0.0;
+        }
+        if self.changes * 100 < self.n {
+            self.worst_steps
+                .max(self.amplitude(self.step_start, self.n))
+        } else {
+            self.worst_fixed
+                .max(self.amplitude(self.fixed_start, self.n))
+        }
+    }
+}
+
+/// One tracked channel of a run: its goal and output columns and their accumulators.
+#[derive(Clone, Debug)]
+struct Channel {
+    goal: Option<(usize, usize)>,
+    y: Option<(usize, usize)>,
+    steps: StepAccumulator,
+    oscillation: OscillationAccumulator,
+    /// Largest `|y|` (NaN once a sample was NaN).
+    peak: f64,
+    /// CARR's Table 4 sums: `Σ (goal − y)²`, samples, `max |goal − y|`, `max goal`,
+    /// `max y`.
+    table4: (f64, usize, f64, f64, f64),
+}
+
+/// A run's metrics as its ticks arrive: the [`engine::Sink`] a run feeds beside its log
+/// (and, when asked to keep them, its [`Memory`]), so a long run's memory stays flat.
+/// [`of_run`] replays a [`Memory`] through it, so a run, a log read back and Python all
+/// give the same figures to the bit.
+#[derive(Clone, Debug)]
+pub struct OnlineMetrics {
+    robot: crate::scenario::RobotKind,
+    inputs: MetricsInputs,
+    channels: Vec<Channel>,
+    optimal: Option<(usize, usize)>,
+    failures_count: Option<(usize, usize)>,
+    estimate: Option<(usize, usize)>,
+    started: bool,
+    ticks: usize,
+    failures: usize,
+    joint_failures: f64,
+    last_estimate: Option<f64>,
+    previous_goal: Option<f64>,
+    first_step_t: Option<f64>,
+    settled_at: Option<f64>,
+}
+
+impl OnlineMetrics {
+    /// Metrics of a run of `robot` with `inputs`.
+    pub fn new(robot: crate::scenario::RobotKind, inputs: &MetricsInputs) -> Self {
+        OnlineMetrics {
+            robot,
+            inputs: *inputs,
+            channels: Vec::new(),
+            optimal: None,
+            failures_count: None,
+            estimate: None,
+            started: false,
+            ticks: 0,
+            failures: 0,
+            joint_failures: 0.0,
+            last_estimate: None,
+            previous_goal: None,
+            first_step_t: None,
+            settled_at: None,
+        }
+    }
+
+    /// Ticks seen.
+    pub fn ticks(&self) -> usize {
+        self.ticks
+    }
+
+    /// The metrics of the ticks seen so far.
+    pub fn finish(&self) -> Metrics {
+        use crate::scenario::RobotKind;
+        let mut out = Metrics::default();
+        match self.robot {
+            RobotKind::Grub => {
+                let c = &self.channels[0];
+                let m = c.steps.finish();
+                out.push("rms_error_rad", m.rms);
+                out.push("goal_error_rad", m.goal_error);
+                out.push("rise_time_s", m.rise_time);
+                out.push("steps", m.steps as f64);
+                let osc = c.oscillation.finish();
+                out.push("oscillation_rad", osc);
+                out.push("peak_angle_rad", c.peak);
+                out.push(
+                    "oscillating",
+                    f64::from(u8::from(osc > OSCILLATION_THRESHOLD)),
+                );
+                out.push("solver_failures", self.failures as f64);
+                if let Some(e) = self.last_estimate.filter(|e| e.is_finite()) {
+                    out.push("inertia_estimate_kg_m2", e);
+                    out.push("inertia_truth_kg_m2", self.inputs.true_inertia);
+                    let settling = match (self.first_step_t, self.settled_at) {
+                        (Some(first), Some(settled)) => settled - first,
+                        _ => f64::NAN,
+                    };
+                    out.push("inertia_settling_s", settling);
+                }
+            }
+            RobotKind::KingLouie => {
+                let mut worst: f64 = 0.0;
+                for (c, &j) in self.channels.iter().zip(LINKS.iter()) {
+                    let n = j + 1;
+                    let m = c.steps.finish();
+                    out.push(format!("link{n}.rms_error_rad"), m.rms);
+                    out.push(format!("link{n}.goal_error_rad"), m.goal_error);
+                    out.push(format!("link{n}.rise_time_s"), m.rise_time);
+                    out.push(format!("link{n}.steps"), m.steps as f64);
+                    let osc = c.oscillation.finish();
+                    out.push(format!("link{n}.oscillation_rad"), osc);
+                    out.push(format!("link{n}.peak_angle_rad"), c.peak);
+                    worst = worst.max(osc);
+                }
+                out.push(
+                    "oscillating",
+                    f64::from(u8::from(worst > OSCILLATION_THRESHOLD)),
+                );
+                out.push("solver_failures", self.failures as f64);
+                out.push("joint_solver_failures", self.joint_failures);
+            }
+            RobotKind::Carr => {
+                let axes = ["x", "y"];
+                let table4: Vec<(f64, f64, f64)> = self
+                    .channels
+                    .iter()
+                    .map(|c| {
+                        let (sum_sq, n, peak, max_s, max_y) = c.table4;
+                        let rms = if n == 0 {
+                            f64::NAN
+                        } else {
+                            (sum_sq / n as f64).sqrt()
+                        };
+                        let overshoot = if max_s.abs() < 1e-12 || !max_s.is_finite() {
+                            f64::NAN
+                        } else {
+                            100.0 * (max_y - max_s) / max_s
+                        };
+                        (rms, peak, overshoot)
+                    })
+                    .collect();
+                for (a, r) in axes.iter().zip(&table4) {
+                    out.push(format!("rmse_{a}_rad"), r.0);
+                }
+                for (a, r) in axes.iter().zip(&table4) {
+                    out.push(format!("peak_{a}_rad"), r.1);
+                }
+                for (a, r) in axes.iter().zip(&table4) {
+                    out.push(format!("overshoot_{a}_pct"), r.2);
+                }
+                let oscillations: Vec<f64> = self
+                    .channels
+                    .iter()
+                    .map(|c| c.oscillation.finish())
+                    .collect();
+                for (a, o) in axes.iter().zip(&oscillations) {
+                    out.push(format!("oscillation_{a}_rad"), *o);
+                }
+                let worst = oscillations.iter().copied().fold(0.0, f64::max);
+                out.push(
+                    "oscillating",
+                    f64::from(u8::from(worst > OSCILLATION_THRESHOLD)),
+                );
+                out.push("solver_failures", self.failures as f64);
+            }
+        }
+        out
+    }
+}
+
+impl engine::Sink for OnlineMetrics {
+    fn open(&mut self, topics: &[engine::Topic]) -> Result<(), crate::log::LogError> {
+        use crate::scenario::RobotKind;
+        let find = |topic: usize, field: &str| -> Option<(usize, usize)> {
+            let k = topics
+                .get(topic)?
+                .fields
+                .iter()
+                .position(|(n, _)| n == field)?;
+            Some((topic, k))
+        };
+        let names: Vec<(usize, String, usize, String)> = match self.robot {
+            RobotKind::Grub => vec![(
+                engine::REFERENCE,
+                "q_goal_rad".into(),
+                engine::STATE,
+                "q_rad".into(),
+            )],
+            RobotKind::KingLouie => LINKS
+                .iter()
+                .map(|&j| {
+                    let n = j + 1;
+                    (
+                        engine::REFERENCE,
+                        format!("q_goal{n}_rad"),
+                        engine::STATE,
+                        format!("q{n}_rad"),
+                    )
+                })
+                .collect(),
+            RobotKind::Carr => ["x", "y"]
+                .iter()
+                .map(|a| {
+                    let f = format!("theta_{a}_rad");
+                    (engine::REFERENCE, f.clone(), engine::MEASUREMENT, f)
+                })
+                .collect(),
+        };
+        let dt = self.inputs.dt;
+        self.channels = names
+            .iter()
+            .map(|(gt, gf, yt, yf)| Channel {
+                goal: find(*gt, gf),
+                y: find(*yt, yf),
+                steps: StepAccumulator::new(dt),
+                oscillation: OscillationAccumulator::new(dt, self.inputs.goal_frequency),
+                peak: 0.0,
+                table4: (0.0, 0, 0.0, f64::NEG_INFINITY, f64::NEG_INFINITY),
+            })
+            .collect();
+        self.optimal = find(engine::CONTROLLER, "solver_optimal");
+        self.failures_count = find(engine::CONTROLLER, "solver_failures_count");
+        self.estimate = if self.robot == RobotKind::Grub {
+            find(engine::CONTROLLER, "inertia_estimate_kg_m2")
+        } else {
+            None
+        };
+        Ok(())
+    }
+
+    fn write(&mut self, t: f64, rows: &[&[f64]]) -> Result<(), crate::log::LogError> {
+        self.ticks += 1;
+        let value = |at: Option<(usize, usize)>| at.map(|(topic, k)| rows[topic][k]);
+        // Over the whole run: solver failures and the RLS estimate's settling.
+        if let Some(ok) = value(self.optimal) {
+            self.failures += usize::from(ok != 1.0);
+        } else if let Some(f) = value(self.failures_count) {
+            self.failures += usize::from(f != 0.0);
+        }
+        if self.robot == crate::scenario::RobotKind::KingLouie {
+            if let Some(f) = value(self.failures_count) {
+                self.joint_failures += f;
+            }
+        }
+        if let Some(e) = value(self.estimate) {
+            self.last_estimate = Some(e);
+            let goal = self.channels.first().and_then(|c| value(c.goal));
+            if let (Some(g), Some(previous)) = (goal, self.previous_goal) {
+                if self.first_step_t.is_none() && g != previous {
+                    self.first_step_t = Some(t);
+                }
+            }
+            self.previous_goal = goal;
+            if self.first_step_t.is_some() {
+                let truth = self.inputs.true_inertia;
+                let outside = !(e.is_finite() && (e - truth).abs() <= 0.05 * truth);
+                if outside {
+                    self.settled_at = None;
+                } else if self.settled_at.is_none() {
+                    self.settled_at = Some(t);
+                }
+            }
+        }
+        // From the metrics' start on: the tracking metrics.
+        if !self.started && t >= self.inputs.start - 1e-9 {
+            self.started = true;
+        }
+        if !self.started {
+            return Ok(());
+        }
+        let carr = self.robot == crate::scenario::RobotKind::Carr;
+        for c in self.channels.iter_mut() {
+            let (Some(goal), Some(y)) = (value(c.goal), value(c.y)) else {
+                continue;
+            };
+            c.steps.push(goal, y);
+            c.oscillation.push(goal, y);
+            c.peak = if c.peak.is_nan() || y.is_nan() {
+                f64::NAN
+            } else {
+                c.peak.max(y.abs())
+            };
+            if carr {
+                let (sum_sq, n, peak, max_s, max_y) = &mut c.table4;
+                *sum_sq += (goal - y) * (goal - y);
+                *n += 1;
+                *peak = peak.max((goal - y).abs());
+                *max_s = max_s.max(goal);
+                *max_y = max_y.max(y);
+            }
+        }
+        Ok(())
+    }
+
+    fn close(&mut self) -> Result<(), crate::log::LogError> {
+        Ok(())
+    }
 }
 
 #[cfg(test)]

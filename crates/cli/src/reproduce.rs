@@ -674,6 +674,7 @@ pub fn reproduce(
         out_dir: None,
         no_log: log_dir.is_none(),
         live: None,
+        keep_ticks: true,
     };
     let outputs = run_many(&files, &options, jobs, &|done, _| progress(done, total));
     let mut runs: BTreeMap<Job, RunOutput> = BTreeMap::new();

@@ -402,6 +402,7 @@ impl Sweep {
             out_dir: out_dir.map(Path::to_path_buf),
             no_log: !self.file.log,
             live: None,
+            keep_ticks: false,
         };
         let jobs = jobs
             .or(self.file.jobs)

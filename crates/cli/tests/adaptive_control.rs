@@ -14,6 +14,7 @@ const SILENT: RunOptions = RunOptions {
     out_dir: None,
     no_log: true,
     live: None,
+    keep_ticks: true,
 };
 
 fn scenario(name: &str, sets: &[&str]) -> ScenarioFile {

@@ -69,6 +69,7 @@ fn log_bytes() -> &'static [u8] {
                 out_dir: Some(dir.clone()),
                 no_log: false,
                 live: None,
+                keep_ticks: true,
             },
         )
         .unwrap();

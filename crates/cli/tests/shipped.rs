@@ -38,6 +38,7 @@ fn every_shipped_scenario_round_trips_runs_and_logs() {
                 out_dir: Some(dir.clone()),
                 no_log: false,
                 live: None,
+                keep_ticks: true,
             },
         )
         .unwrap_or_else(|e| panic!("{path}: {e}"));
@@ -64,6 +65,7 @@ fn figures(name: &str, expected: &[(&str, f64, usize)]) {
             out_dir: None,
             no_log: true,
             live: None,
+            keep_ticks: true,
         },
     )
     .unwrap_or_else(|e| panic!("{name}: {e}"));
@@ -126,6 +128,7 @@ fn the_rls_inertia_is_within_five_percent_0_4_s_after_the_first_step_over_five_s
                 out_dir: None,
                 no_log: true,
                 live: None,
+                keep_ticks: true,
             },
         )
         .unwrap();
@@ -270,6 +273,7 @@ hold_s = 4.0
             out_dir: None,
             no_log: true,
             live: None,
+            keep_ticks: true,
         },
     )
     .unwrap();
@@ -337,6 +341,7 @@ theta_out = {:?}
         out_dir: None,
         no_log: false,
         live: None,
+        keep_ticks: true,
     };
     let first = run(&ScenarioFile::parse(&text(""), &[]).unwrap(), &options).unwrap();
     assert!(first.theta[0].iter().any(|v| *v != 0.0));
@@ -395,6 +400,7 @@ fn the_3d_frames_are_the_plants_forward_kinematics() {
         out_dir: Some(dir.clone()),
         no_log: false,
         live: None,
+        keep_ticks: true,
     };
     // King Louie: every link's pose each tick equals the chain's forward kinematics.
     let out = run(
@@ -452,6 +458,7 @@ fn pick_place_messages(name: &str, topic: &str, schema: &str) -> Vec<(f64, serde
             out_dir: Some(dir.clone()),
             no_log: false,
             live: None,
+            keep_ticks: true,
         },
     )
     .unwrap();
@@ -536,6 +543,7 @@ hold_s = 2.0
             out_dir: None,
             no_log: true,
             live: None,
+            keep_ticks: true,
         },
     )
     .unwrap();
@@ -544,4 +552,60 @@ hold_s = 2.0
     assert!((payload[0] - softctl_plant::grub::PAPER_PAYLOAD_KG).abs() < 1e-12);
     assert!(payload[1..39].iter().all(|p| *p == payload[0]));
     assert_eq!(payload[39], 0.0);
+}
+
+#[test]
+fn the_online_metrics_equal_the_whole_column_metrics_to_the_bit() {
+    // One run of each robot and controller family, steps and sines, RLS included.
+    for (name, sets) in [
+        ("grub/rls.toml", vec!["duration_s=30.0"]),
+        ("grub/pick_place.toml", vec![]),
+        ("king_louie/steps_mrac_mpc_3lb.toml", vec![]),
+        (
+            "king_louie/sine_paper_nominal_3lb.toml",
+            vec!["duration_s=20.0"],
+        ),
+        ("carr/x_axis_mpc_single.toml", vec![]),
+        ("carr/rapid_x_pid.toml", vec![]),
+    ] {
+        let file = load(name, &sets);
+        let out = run(
+            &file,
+            &RunOptions {
+                out_dir: None,
+                no_log: true,
+                live: None,
+                keep_ticks: true,
+            },
+        )
+        .unwrap();
+        let inputs = out.metrics_inputs;
+        let batch = softctl_cli::metrics::of_run_batch(file.scenario.robot, &out.memory, &inputs);
+        // (CARR's runs append their identified models after these.)
+        assert!(batch.0.len() <= out.metrics.0.len(), "{name}");
+        for ((bn, bv), (on, ov)) in batch.0.iter().zip(&out.metrics.0) {
+            assert_eq!(bn, on, "{name}");
+            assert!(
+                bv.to_bits() == ov.to_bits() || (bv.is_nan() && ov.is_nan()),
+                "{name}: {bn} batch {bv}, online {ov}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_run_that_keeps_no_ticks_keeps_no_memory_and_the_same_metrics() {
+    let file = load("king_louie/pick_place_nominal.toml", &["duration_s=220.0"]);
+    let options = |keep_ticks| RunOptions {
+        out_dir: None,
+        no_log: true,
+        live: None,
+        keep_ticks,
+    };
+    let kept = run(&file, &options(true)).unwrap();
+    let flat = run(&file, &options(false)).unwrap();
+    assert_eq!(kept.memory.len(), 22_000);
+    assert!(flat.memory.is_empty());
+    assert_eq!(flat.ticks, kept.ticks);
+    assert_eq!(flat.metrics, kept.metrics);
 }

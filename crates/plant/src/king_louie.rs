@@ -304,6 +304,24 @@ impl KingLouie {
         }
     }
 
+    /// [`Self::terms`] without the Coriolis matrix (`c` is zero): what needs only the
+    /// configuration (mass matrix and gravity) at a third of the cost.
+    pub fn static_terms(&self, x: &SVector<f64, STATES>) -> ArmTerms {
+        let [_, q, _, _] = split_state(x);
+        let chain = &self.loaded;
+        let m = chain.mass_matrix(&q);
+        let minv = m
+            .cholesky()
+            .map(|c| c.inverse())
+            .unwrap_or_else(SMatrix::identity);
+        ArmTerms {
+            m,
+            minv,
+            c: SMatrix::zeros(),
+            g: chain.gravity(&q),
+        }
+    }
+
     /// [`Self::coupling_form`] from terms already evaluated at `x` by [`Self::terms`].
     pub fn coupling_form_with(
         &self,

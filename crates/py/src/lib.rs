@@ -571,6 +571,7 @@ fn run_file(
 ) -> PyResult<softctl_cli::RunOutput> {
     let options = softctl_cli::RunOptions {
         no_log: !log,
+        keep_ticks: true,
         ..Default::default()
     };
     py.detach(|| softctl_cli::run(file, &options))
@@ -659,6 +660,7 @@ fn run_many_scenarios<'py>(
     }
     let options = softctl_cli::RunOptions {
         no_log: !log,
+        keep_ticks: true,
         ..Default::default()
     };
     let results = py.detach(|| softctl_cli::run_many(&files, &options, jobs, &|_, _| {}));

@@ -527,18 +527,30 @@ impl Controller<NY, NU, NL> for CtMpcStack {
             }
             // With the linearised split, Ω(q) = Σ θ_j Φ_j(q) is linearised in each
             // link's own angle too (forward differences, 1e-6 rad), like the gravity
-            // it adapts: the MPC predicts −Ω(q₀) − Ω'(q − q₀).
+            // it adapts: the MPC predicts −Ω(q₀) − Ω'(q − q₀). Φ's slope is taken on
+            // the quasi-static split (the gravity slope the linearised split adds to
+            // the stiffness entries would only add Ω a second derivative), and without
+            // the Coriolis matrix where Φ does not read it (all but `Split`'s gravity
+            // entries), which makes the three extra evaluations a third as dear.
             if self.settings.split == CouplingSplit::Linearised
                 && path == OmegaPath::PredictionModel
             {
                 const H: f64 = 1e-6;
                 let theta = *mrac.theta();
+                let kind = self.settings.regressor;
+                let quasi = CouplingSplit::QuasiStatic;
+                let f0 = self.model.coupling_form_with(&terms, &x, quasi);
+                let phi = regressor(&self.model, kind, &terms, &f0, &x);
                 for (l, &j) in LINKS.iter().enumerate() {
                     let mut xh = x;
                     xh[JOINTS + j] += H;
-                    let th = self.model.terms(&xh);
-                    let fh = self.model.coupling_form_with(&th, &xh, self.settings.split);
-                    let ph = regressor(&self.model, self.settings.regressor, &th, &fh, &xh);
+                    let th = if kind == RegressorForm::Split {
+                        self.model.terms(&xh)
+                    } else {
+                        self.model.static_terms(&xh)
+                    };
+                    let fh = self.model.coupling_form_with(&th, &xh, quasi);
+                    let ph = regressor(&self.model, kind, &th, &fh, &xh);
                     let slope: f64 = (0..KING_LOUIE_PARAMS)
                         .map(|p| theta[(p, l)] * (ph[(p, l)] - phi[(p, l)]) / H)
                         .sum();

@@ -589,27 +589,28 @@ pub fn run(
         }
         Some(update(t, entities, &[]))
     });
-    let (memory, log) = sink_and_run(file, options, &inputs, Some((frames, scene)), &mut |sink| {
-        engine::run(
-            &mut plant,
-            x0,
-            timing,
-            &mut sensor,
-            stack.as_mut(),
-            &reference,
-            &[],
-            &topics,
-            sink,
-            progress,
-        )?;
-        Ok(())
-    })?;
+    let (memory, metrics, ticks, log) =
+        sink_and_run(file, options, &inputs, Some((frames, scene)), &mut |sink| {
+            engine::run(
+                &mut plant,
+                x0,
+                timing,
+                &mut sensor,
+                stack.as_mut(),
+                &reference,
+                &[],
+                &topics,
+                sink,
+                progress,
+            )?;
+            Ok(())
+        })?;
     Ok(RunOutput {
         name: file.name().to_string(),
         robot: file.scenario.robot,
         controller,
         metrics: {
-            let mut m = crate::metrics::of_run(file.scenario.robot, &memory, &inputs);
+            let mut m = metrics;
             model_metrics(&mut m, &models);
             m
         },
@@ -617,6 +618,8 @@ pub fn run(
         log,
         theta: Vec::new(),
         dt_control: timing.dt_control,
+        metrics_inputs: inputs,
+        ticks,
     })
 }
 

@@ -566,35 +566,36 @@ pub fn run(
     )] });
     let scene =
         crate::scene::with_payload(vec![("grub_link".into(), "link".into(), link)], "grub_tip");
-    let (memory, log) = sink_and_run(file, options, &inputs, Some((frames, scene)), &mut |sink| {
-        match &mut stack {
-            Stack::Pid(c) => engine::run(
-                &mut plant,
-                x0,
-                timing,
-                &mut sensor,
-                c.as_mut(),
-                &reference,
-                &events,
-                &topics,
-                sink,
-                progress,
-            )?,
-            Stack::Mpc(c) => engine::run(
-                &mut plant,
-                x0,
-                timing,
-                &mut sensor,
-                c.as_mut(),
-                &reference,
-                &events,
-                &topics,
-                sink,
-                progress,
-            )?,
-        };
-        Ok(())
-    })?;
+    let (memory, metrics, ticks, log) =
+        sink_and_run(file, options, &inputs, Some((frames, scene)), &mut |sink| {
+            match &mut stack {
+                Stack::Pid(c) => engine::run(
+                    &mut plant,
+                    x0,
+                    timing,
+                    &mut sensor,
+                    c.as_mut(),
+                    &reference,
+                    &events,
+                    &topics,
+                    sink,
+                    progress,
+                )?,
+                Stack::Mpc(c) => engine::run(
+                    &mut plant,
+                    x0,
+                    timing,
+                    &mut sensor,
+                    c.as_mut(),
+                    &reference,
+                    &events,
+                    &topics,
+                    sink,
+                    progress,
+                )?,
+            };
+            Ok(())
+        })?;
     let theta = match &stack {
         Stack::Mpc(c) => c.mrac().map(|m| *m.theta()),
         Stack::Pid(_) => None,
@@ -602,7 +603,6 @@ pub fn run(
     if let Some(t) = &theta {
         write_theta(file, options, t)?;
     }
-    let metrics = crate::metrics::of_run(file.scenario.robot, &memory, &inputs);
     Ok(RunOutput {
         name: file.name().to_string(),
         robot: file.scenario.robot,
@@ -612,5 +612,7 @@ pub fn run(
         log,
         theta: theta.map(|t| theta_rows(&t)).unwrap_or_default(),
         dt_control: timing.dt_control,
+        metrics_inputs: inputs,
+        ticks,
     })
 }

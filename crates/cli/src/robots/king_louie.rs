@@ -521,21 +521,22 @@ pub fn run(
         ));
     }
     let scene = crate::scene::with_payload(bodies, "gripper");
-    let (memory, log) = sink_and_run(file, options, &inputs, Some((frames, scene)), &mut |sink| {
-        engine::run(
-            &mut plant,
-            x0,
-            timing,
-            &mut sensor,
-            stack.as_mut(),
-            &reference,
-            &events,
-            &topics,
-            sink,
-            progress,
-        )?;
-        Ok(())
-    })?;
+    let (memory, metrics, ticks, log) =
+        sink_and_run(file, options, &inputs, Some((frames, scene)), &mut |sink| {
+            engine::run(
+                &mut plant,
+                x0,
+                timing,
+                &mut sensor,
+                stack.as_mut(),
+                &reference,
+                &events,
+                &topics,
+                sink,
+                progress,
+            )?;
+            Ok(())
+        })?;
     let theta = stack.theta();
     if mrac {
         write_theta(file, options, &theta)?;
@@ -544,10 +545,12 @@ pub fn run(
         name: file.name().to_string(),
         robot: file.scenario.robot,
         controller,
-        metrics: crate::metrics::of_run(file.scenario.robot, &memory, &inputs),
+        metrics,
         memory,
         log,
         theta: if mrac { theta_rows(&theta) } else { Vec::new() },
         dt_control: timing.dt_control,
+        metrics_inputs: inputs,
+        ticks,
     })
 }

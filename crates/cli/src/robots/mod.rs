@@ -29,6 +29,10 @@ pub struct RunOptions {
     pub no_log: bool,
     /// Serve the log's channels live to the Foxglove app while the run goes.
     pub live: Option<crate::live::LiveOptions>,
+    /// Keep every tick in [`RunOutput::memory`] (Python, plots and tests read it);
+    /// `false`: only the metrics, computed while the run goes, so memory stays flat
+    /// however long the run (the memory comes back empty).
+    pub keep_ticks: bool,
 }
 
 /// Why a run failed.
@@ -74,6 +78,10 @@ pub struct RunOutput {
     pub theta: Vec<Vec<f64>>,
     /// Control sample time, s.
     pub dt_control: f64,
+    /// What the metrics were computed with (as the log's metadata records it).
+    pub metrics_inputs: crate::metrics::MetricsInputs,
+    /// Ticks run (the memory's length when it was kept).
+    pub ticks: usize,
 }
 
 /// Runs a scenario.
@@ -218,10 +226,30 @@ fn sink_and_run(
     inputs: &crate::metrics::MetricsInputs,
     frames: Option<(crate::engine::FrameFn, crate::scene::SceneFn)>,
     body: &mut dyn FnMut(&mut dyn crate::engine::Sink) -> Result<(), LogError>,
-) -> Result<(Memory, Option<PathBuf>), RunError> {
+) -> Result<(Memory, Metrics, usize, Option<PathBuf>), RunError> {
     let mut memory = Memory::default();
+    let mut metrics = crate::metrics::OnlineMetrics::new(file.scenario.robot, inputs);
     let log = log_path(file, options);
-    match &log {
+    if options.keep_ticks {
+        let mut both = crate::engine::Tee(&mut metrics, &mut memory);
+        run_into(file, options, inputs, frames, &log, &mut both, body)?;
+    } else {
+        run_into(file, options, inputs, frames, &log, &mut metrics, body)?;
+    }
+    Ok((memory, metrics.finish(), metrics.ticks(), log))
+}
+
+/// [`sink_and_run`]'s loop into `sink`, and into the log at `log` if any.
+fn run_into(
+    file: &ScenarioFile,
+    options: &RunOptions,
+    inputs: &crate::metrics::MetricsInputs,
+    frames: Option<(crate::engine::FrameFn, crate::scene::SceneFn)>,
+    log: &Option<PathBuf>,
+    sink: &mut dyn crate::engine::Sink,
+    body: &mut dyn FnMut(&mut dyn crate::engine::Sink) -> Result<(), LogError>,
+) -> Result<(), RunError> {
+    match log {
         Some(path) => {
             let mut mcap = crate::engine::McapSink::new(path)
                 .with_metadata(METADATA, run_metadata(file, inputs))
@@ -255,12 +283,12 @@ fn sink_and_run(
                 );
                 mcap = mcap.with_tap(Box::new(live));
             }
-            let mut tee = crate::engine::Tee(&mut memory, &mut mcap);
+            let mut tee = crate::engine::Tee(sink, &mut mcap);
             body(&mut tee)?;
         }
-        None => body(&mut memory)?,
+        None => body(sink)?,
     }
-    Ok((memory, log))
+    Ok(())
 }
 
 // ---------------------------------------------------------------------------------
@@ -672,6 +700,7 @@ fn theta0<const J: usize, const L: usize>(
                     &inner,
                     &RunOptions {
                         no_log: true,
+                        keep_ticks: false,
                         ..RunOptions::default()
                     },
                     depth + 1,
@@ -711,6 +740,7 @@ fn estimated_inertia(
         &inner,
         &RunOptions {
             no_log: true,
+            keep_ticks: false,
             ..RunOptions::default()
         },
         depth + 1,
@@ -1093,6 +1123,7 @@ pub fn review(path: &std::path::Path) -> Result<Review, RunError> {
         RobotKind::Carr => carr::topics(),
     };
     let memory = Memory::from_log(topics, &contents);
+    let memory_len = memory.len();
     let kind = file.scenario.controller.kind;
     let controller = match robot {
         RobotKind::Grub => grub::display_name(kind),
@@ -1109,6 +1140,8 @@ pub fn review(path: &std::path::Path) -> Result<Review, RunError> {
             log: Some(path.to_path_buf()),
             theta: Vec::new(),
             dt_control: inputs.dt,
+            metrics_inputs: inputs,
+            ticks: memory_len,
         },
         messages: contents.messages,
         damage: contents.damage,
