@@ -1,7 +1,7 @@
 # softctl — the two commands of the README.
 #   make run    the main job: a closed-loop run on the built-in default scenario
 #   make test   every test: fmt, clippy, Rust tests, the no_std build, the Python wheel
-.PHONY: run test rust-tests lint nostd python-tests bench bench-python firmware firmware-tools
+.PHONY: run test rust-tests lint nostd python-tests bench bench-python firmware firmware-tools soak
 
 EMBEDDED_TARGET ?= thumbv7em-none-eabihf
 NOSTD_CRATES := -p softctl-plant -p softctl-mpc -p softctl-adapt
@@ -75,6 +75,11 @@ python-tests:
 
 bench:
 	cargo bench --workspace --all-features
+
+# One simulated hour of King Louie with 3 lb picked up and put down every 60 s: no NaN,
+# θ bounded, no limit cycle, memory flat (about a minute in release).
+soak:
+	cargo test --release -p softctl-cli --test soak -- --ignored --nocapture
 
 # Python's per-call overhead and run_many's scaling, and the embedded solver against
 # DAQP, OSQP and ProxQP on exported closed-loop QPs (needs the wheel: make python-tests).

@@ -319,7 +319,7 @@ fn main() {
         };
         // One run first: CARR's identification is cached per process, as in a table.
         let first = softctl_cli::run(&file, &logged).unwrap();
-        let simulated = first.memory.len() as f64 * first.dt_control;
+        let simulated = first.ticks as f64 * first.dt_control;
         // Logged and silent runs interleaved, so that the machine's load hits both.
         let (mut on, mut off) = (Vec::new(), Vec::new());
         for _ in 0..5 {

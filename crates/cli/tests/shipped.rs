@@ -23,13 +23,14 @@ fn every_shipped_scenario_round_trips_runs_and_logs() {
         expected.name = back.scenario.name.clone();
         assert_eq!(back.scenario, expected, "{path}");
         softctl_cli::check(&file).unwrap_or_else(|e| panic!("{path}: {e}"));
-        // Two seconds of each, or to just past its last event (the θ₀ runs they start
-        // from run in full, once).
+        // Two seconds of each, or to just past its last event but at most 250 s (the
+        // hour-long soak's first four events; the θ₀ runs they start from run in full,
+        // once).
         let length = file
             .scenario
             .events
             .last()
-            .map_or(2.0, |e| (e.t_s + 2.0).ceil());
+            .map_or(2.0, |e| (e.t_s + 2.0).ceil().min(250.0));
         let duration = format!("duration_s={length}");
         let short = load(path, &[&duration, "log.mcap=true"]);
         let out = run(
