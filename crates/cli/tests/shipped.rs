@@ -32,7 +32,8 @@ fn every_shipped_scenario_round_trips_runs_and_logs() {
             .last()
             .map_or(2.0, |e| (e.t_s + 2.0).ceil().min(250.0));
         let duration = format!("duration_s={length}");
-        let short = load(path, &[&duration, "log.mcap=true"]);
+        let mut short = load(path, &[&duration, "log.mcap=true"]);
+        short.scenario.events.retain(|e| e.t_s < length);
         let out = run(
             &short,
             &RunOptions {
