@@ -47,7 +47,8 @@
 //! | **paper-nominal, 100 Hz, linearised** | 0.10 0.04 0.04 | 30 17 6.7 (settled sag) |
 //! | **nominal + estimate, 100 Hz, linearised** | 0.15 0.06 0.06 | 0.39 0.08 0.08 |
 //!
-//! (100 Hz rows with Q = 50, R_Δ = 100 /psi²; at 20 Hz with the blocks split only
+//! (All rows with a truth equal to the model, before the truth got its joint errors;
+//! 100 Hz rows with Q = 50, R_Δ = 100 /psi²; at 20 Hz with the blocks split only
 //! R_Δ ≥ 1000 /psi², 5–6 s rises, avoided the limit cycle, still 4–10° off with 3 lb.)
 //! So the rate alone does not fix the payload; the split does (the quasi-static split
 //! at 20 Hz, `N = 30` was not measured). The quasi-static split still holds each
@@ -60,8 +61,9 @@
 //! action; the paper's hardware, 8.66°, had a model nearer its truth. MRAC/MPC with
 //! the designed gains (`CtMpcSettings::designed_mrac`: Γ on the gravity entries only,
 //! a 4 s adaptation time constant) from θ_{m=0} ends the 3 lb steps at 4.5 / 2.6 /
-//! 0.9° (with paper A's structure and one Γ = 3e-5 for every entry: 28.6 / 19.6 /
-//! 3.4° and a limit cycle).
+//! 0.9° on a truth equal to the model and 3.2 / 1.7 / 1.6° on the shipped truth with
+//! its joint errors (with paper A's structure and one Γ = 3e-5 for every entry:
+//! 28.6 / 19.6 / 3.4° and a limit cycle).
 //!
 //! - 100 Hz (assumed: the public node runs at 300 Hz; 100 Hz is the slowest of the
 //!   rates tried at which the estimate absorbs the 3 lb, and keeps a 300 s run at
