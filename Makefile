@@ -79,7 +79,7 @@ bench:
 # One simulated hour of King Louie with 3 lb picked up and put down every 60 s: no NaN,
 # θ bounded, no limit cycle, memory flat (about a minute in release).
 soak:
-	cargo test --release -p softctl-cli --test soak -- --ignored --nocapture
+	cargo test --release -p softctl-cli --test adaptive_control -- --ignored --nocapture soak
 
 # Python's per-call overhead and run_many's scaling, and the embedded solver against
 # DAQP, OSQP and ProxQP on exported closed-loop QPs (needs the wheel: make python-tests).

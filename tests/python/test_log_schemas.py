@@ -20,7 +20,7 @@ def test_every_message_of_a_shipped_scenarios_log_validates_against_its_schema(n
     # scenario's payload events are moved into them (attached at 1 s, removed at 2 s),
     # so the payload's scene entity and the events' log messages are checked too.
     overrides = ["duration_s=3.0", "log.mcap=true", f'log.path="{path}"']
-    if "pick_place" in name:
+    if "pick_place" in name or "soak" in name:
         overrides.append("events=[{t_s = 1.0, payload_lb = 3.0}, {t_s = 2.0, payload_kg = 0.0}]")
     softctl.run(name, overrides=overrides)
     validators = {}
@@ -42,7 +42,7 @@ def test_every_message_of_a_shipped_scenarios_log_validates_against_its_schema(n
     for topic in ["state", "measurement", "reference", "input", "controller"]:
         assert counts.get(f"/{robot}/{topic}", 0) > 0, (topic, counts)
     assert counts.get("/tf", 0) > 0 and counts.get("/scene", 0) > 0, counts
-    if "pick_place" in name:
+    if "pick_place" in name or "soak" in name:
         assert counts.get("/events", 0) == 2, counts
 
 
