@@ -190,8 +190,10 @@ impl Memory {
     /// Feeds every tick to `sink` as the run did: open, the rows, close.
     pub fn replay(&self, sink: &mut dyn Sink) -> Result<(), LogError> {
         sink.open(&self.topics)?;
+        let mut rows: Vec<&[f64]> = Vec::with_capacity(self.topics.len());
         for (k, t) in self.t.iter().enumerate() {
-            let rows: Vec<&[f64]> = (0..self.topics.len()).map(|i| self.row(i, k)).collect();
+            rows.clear();
+            rows.extend((0..self.topics.len()).map(|i| self.row(i, k)));
             sink.write(*t, &rows)?;
         }
         sink.close()
@@ -748,21 +750,6 @@ mod tests {
         }
     }
 
-    /// u = r, held: the plant's step response is the closed form.
-    struct Feedthrough;
-    impl Controller<1, 1, 1> for Feedthrough {
-        type Status = Seen;
-        fn step(
-            &mut self,
-            t: f64,
-            y: &SVector<f64, 1>,
-            r: &dyn Reference<1>,
-        ) -> (SVector<f64, 1>, Seen) {
-            (r.at(t), Seen(y[0]))
-        }
-        fn reset(&mut self) {}
-    }
-
     fn topics() -> Vec<Topic> {
         vec![
             Topic::new("/lag/state", "S", &[("x", ""), ("payload_kg", "")]),
@@ -794,7 +781,7 @@ mod tests {
             Vector1::new(0.0),
             timing,
             &mut SensorNoise::new(Vector1::new(0.0), 1),
-            &mut Feedthrough,
+            &mut Observer::default(),
             &Vector1::new(1.0),
             &events,
             &topics(),
@@ -822,7 +809,8 @@ mod tests {
         assert_eq!(fractions.last(), Some(&1.0));
     }
 
-    /// Feedthrough that also keeps what `observe` saw.
+    /// u = r, held (so the plant's step response is the closed form), keeping what
+    /// `observe` saw.
     #[derive(Default)]
     struct Observer(Vec<(f64, f64)>);
     impl Controller<1, 1, 1> for Observer {

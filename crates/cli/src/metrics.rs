@@ -149,41 +149,61 @@ pub fn oscillation_amplitude(dt: f64, goal: &[f64], y: &[f64], goal_frequency: f
             continue;
         }
         let e: Vec<f64> = (end - tail..end).map(|k| goal[k] - y[k]).collect();
-        if !e.iter().all(|v| v.is_finite()) {
-            continue;
-        }
-        let mean = e.iter().sum::<f64>() / e.len() as f64;
-        let (lo, hi) = e
-            .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-                (lo.min(v - mean), hi.max(v - mean))
-            });
-        let amplitude = (hi - lo) / 2.0;
-        let band = amplitude / 2.0;
-        let mut side = 0i8;
-        let mut crossings = 0usize;
-        for v in &e {
-            let d = v - mean;
-            let s = if d > band {
-                1
-            } else if d < -band {
-                -1
-            } else {
-                0
-            };
-            if s != 0 && s != side {
-                if side != 0 {
-                    crossings += 1;
-                }
-                side = s;
-            }
-        }
-        let from_goal = 2.0 * goal_frequency * tail as f64 * dt;
-        if crossings >= 4 && crossings as f64 >= 3.0 * from_goal {
-            worst = worst.max(amplitude);
-        }
+        worst = worst.max(window_amplitude(e.iter(), dt, goal_frequency));
     }
     worst
+}
+
+/// The oscillation amplitude of one window's tail `e` of the tracking error (see
+/// [`oscillation_amplitude`]), or 0 if it is not one: the error's deviation from its
+/// mean crosses zero, with hysteresis at half its amplitude, at least 4 times and at
+/// least three times as often as a sine goal of `goal_frequency` Hz would make it.
+fn window_amplitude<'a>(
+    e: impl Iterator<Item = &'a f64> + Clone,
+    dt: f64,
+    goal_frequency: f64,
+) -> f64 {
+    let mut n = 0usize;
+    let mut sum = 0.0;
+    for v in e.clone() {
+        if !v.is_finite() {
+            return 0.0;
+        }
+        sum += v;
+        n += 1;
+    }
+    let mean = sum / n as f64;
+    let (lo, hi) = e
+        .clone()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(v - mean), hi.max(v - mean))
+        });
+    let amplitude = (hi - lo) / 2.0;
+    let band = amplitude / 2.0;
+    let mut side = 0i8;
+    let mut crossings = 0usize;
+    for v in e {
+        let d = v - mean;
+        let s = if d > band {
+            1
+        } else if d < -band {
+            -1
+        } else {
+            0
+        };
+        if s != 0 && s != side {
+            if side != 0 {
+                crossings += 1;
+            }
+            side = s;
+        }
+    }
+    let from_goal = 2.0 * goal_frequency * n as f64 * dt;
+    if crossings >= 4 && crossings as f64 >= 3.0 * from_goal {
+        amplitude
+    } else {
+        0.0
+    }
 }
 
 // ---------------------------------------------------------------------------------
@@ -663,42 +683,11 @@ impl OscillationAccumulator {
         if tail < 4 {
             return 0.0;
         }
-        let e = self.ring.range(self.ring.len() - tail..);
-        if !e.clone().all(|v| v.is_finite()) {
-            return 0.0;
-        }
-        let mean = e.clone().sum::<f64>() / tail as f64;
-        let (lo, hi) = e
-            .clone()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-                (lo.min(v - mean), hi.max(v - mean))
-            });
-        let amplitude = (hi - lo) / 2.0;
-        let band = amplitude / 2.0;
-        let mut side = 0i8;
-        let mut crossings = 0usize;
-        for v in e {
-            let d = v - mean;
-            let s = if d > band {
-                1
-            } else if d < -band {
-                -1
-            } else {
-                0
-            };
-            if s != 0 && s != side {
-                if side != 0 {
-                    crossings += 1;
-                }
-                side = s;
-            }
-        }
-        let from_goal = 2.0 * self.goal_frequency * tail as f64 * self.dt;
-        if crossings >= 4 && crossings as f64 >= 3.0 * from_goal {
-            amplitude
-        } else {
-            0.0
-        }
+        window_amplitude(
+            self.ring.range(self.ring.len() - tail..),
+            self.dt,
+            self.goal_frequency,
+        )
     }
 
     /// The amplitude over the samples so far.

@@ -7,6 +7,14 @@ use softctl_cli::scenario::Override;
 use softctl_cli::shipped::SHIPPED;
 use softctl_cli::{run, RunOptions, ScenarioFile};
 
+/// No log, every tick kept.
+const SILENT: RunOptions = RunOptions {
+    out_dir: None,
+    no_log: true,
+    live: None,
+    keep_ticks: true,
+};
+
 fn load(name: &str, sets: &[&str]) -> ScenarioFile {
     let sets: Vec<Override> = sets.iter().map(|s| s.parse().unwrap()).collect();
     ScenarioFile::load(format!("scenarios/{name}"), &sets).unwrap()
@@ -61,16 +69,7 @@ fn every_shipped_scenario_round_trips_runs_and_logs() {
 /// Runs `name` without a log and checks `metric` (deg for angles in rad, as printed)
 /// against the README's figure to its printed digits.
 fn figures(name: &str, expected: &[(&str, f64, usize)]) {
-    let out = run(
-        &load(name, &[]),
-        &RunOptions {
-            out_dir: None,
-            no_log: true,
-            live: None,
-            keep_ticks: true,
-        },
-    )
-    .unwrap_or_else(|e| panic!("{name}: {e}"));
+    let out = run(&load(name, &[]), &SILENT).unwrap_or_else(|e| panic!("{name}: {e}"));
     for &(metric, value, digits) in expected {
         let v = out
             .metrics
@@ -124,16 +123,7 @@ fn the_rls_inertia_is_within_five_percent_0_4_s_after_the_first_step_over_five_s
     // truth 0.0999 kg·m² (paper A: ±5 % within 0.4 s of the first step).
     for seed in 1..=5 {
         let seed = format!("seed={seed}");
-        let out = run(
-            &load("grub/rls.toml", &[&seed]),
-            &RunOptions {
-                out_dir: None,
-                no_log: true,
-                live: None,
-                keep_ticks: true,
-            },
-        )
-        .unwrap();
+        let out = run(&load("grub/rls.toml", &[&seed]), &SILENT).unwrap();
         let (est, truth) = (
             out.metrics.get("inertia_estimate_kg_m2").unwrap(),
             out.metrics.get("inertia_truth_kg_m2").unwrap(),
@@ -269,16 +259,7 @@ goals_deg = [[0, 0, 0], [10, -10, 10]]
 hold_s = 4.0
 "#
     );
-    let out = run(
-        &ScenarioFile::parse(&text, &[]).unwrap(),
-        &RunOptions {
-            out_dir: None,
-            no_log: true,
-            live: None,
-            keep_ticks: true,
-        },
-    )
-    .unwrap();
+    let out = run(&ScenarioFile::parse(&text, &[]).unwrap(), &SILENT).unwrap();
     let theta = &out.theta;
     assert_eq!((theta.len(), theta[0].len()), (3, 10));
     for (l, row) in theta.iter().enumerate() {
@@ -539,16 +520,7 @@ kind = "steps"
 goals_deg = [0]
 hold_s = 2.0
 "#;
-    let out = run(
-        &ScenarioFile::parse(text, &[]).unwrap(),
-        &RunOptions {
-            out_dir: None,
-            no_log: true,
-            live: None,
-            keep_ticks: true,
-        },
-    )
-    .unwrap();
+    let out = run(&ScenarioFile::parse(text, &[]).unwrap(), &SILENT).unwrap();
     let payload = out.memory.column(STATE, "payload_kg").unwrap();
     assert_eq!(payload.len(), 40);
     assert!((payload[0] - softctl_plant::grub::PAPER_PAYLOAD_KG).abs() < 1e-12);
@@ -571,16 +543,7 @@ fn the_online_metrics_equal_the_whole_column_metrics_to_the_bit() {
         ("carr/rapid_x_pid.toml", vec![]),
     ] {
         let file = load(name, &sets);
-        let out = run(
-            &file,
-            &RunOptions {
-                out_dir: None,
-                no_log: true,
-                live: None,
-                keep_ticks: true,
-            },
-        )
-        .unwrap();
+        let out = run(&file, &SILENT).unwrap();
         let inputs = out.metrics_inputs;
         let batch = softctl_cli::metrics::of_run_batch(file.scenario.robot, &out.memory, &inputs);
         // (CARR's runs append their identified models after these.)

@@ -290,17 +290,9 @@ impl KingLouie {
     /// form, Eq 12's inertia).
     pub fn terms(&self, x: &SVector<f64, STATES>) -> ArmTerms {
         let [qd, q, _, _] = split_state(x);
-        let chain = &self.loaded;
-        let m = chain.mass_matrix(&q);
-        let minv = m
-            .cholesky()
-            .map(|c| c.inverse())
-            .unwrap_or_else(SMatrix::identity);
         ArmTerms {
-            m,
-            minv,
-            c: chain.coriolis_matrix(&q, &qd),
-            g: chain.gravity(&q),
+            c: self.loaded.coriolis_matrix(&q, &qd),
+            ..self.static_terms(x)
         }
     }
 

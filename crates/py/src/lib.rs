@@ -563,17 +563,23 @@ fn run_error(e: softctl_cli::RunError) -> PyErr {
     }
 }
 
+/// How Python runs a scenario: with or without a log, every tick kept (a `Run`'s
+/// channels are its ticks).
+fn run_options(log: bool) -> softctl_cli::RunOptions {
+    softctl_cli::RunOptions {
+        no_log: !log,
+        keep_ticks: true,
+        ..Default::default()
+    }
+}
+
 /// Runs a scenario (a `ScenarioFile`) with or without a log, the GIL released.
 fn run_file(
     py: Python<'_>,
     file: &softctl_cli::ScenarioFile,
     log: bool,
 ) -> PyResult<softctl_cli::RunOutput> {
-    let options = softctl_cli::RunOptions {
-        no_log: !log,
-        keep_ticks: true,
-        ..Default::default()
-    };
+    let options = run_options(log);
     py.detach(|| softctl_cli::run(file, &options))
         .map_err(run_error)
 }
@@ -658,11 +664,7 @@ fn run_many_scenarios<'py>(
     if jobs == 0 {
         return Err(input_err("jobs must be ≥ 1"));
     }
-    let options = softctl_cli::RunOptions {
-        no_log: !log,
-        keep_ticks: true,
-        ..Default::default()
-    };
+    let options = run_options(log);
     let results = py.detach(|| softctl_cli::run_many(&files, &options, jobs, &|_, _| {}));
     files
         .iter()
