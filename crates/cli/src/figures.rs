@@ -159,7 +159,7 @@ pub fn runs_figure(runs: &[(&RunOutput, &str)]) -> Result<Figure, String> {
         RobotKind::Grub => {
             panels.push(angle(
                 "joint angle",
-                "q (deg)",
+                "q (°)",
                 "q_goal_rad",
                 (STATE, "q_rad"),
                 Some("q_ref_rad"),
@@ -169,17 +169,17 @@ pub fn runs_figure(runs: &[(&RunOutput, &str)]) -> Result<Figure, String> {
                 "p (psi)",
                 runs,
                 &[
-                    (INPUT, "p_plus_des_pa", "p+"),
-                    (INPUT, "p_minus_des_pa", "p-"),
+                    (INPUT, "p_plus_des_pa", "p⁺"),
+                    (INPUT, "p_minus_des_pa", "p⁻"),
                 ],
                 PSI,
             ));
             if has_mrac(runs, "omega_rad_s2") {
                 panels.push(fields_panel(
                     "MRAC",
-                    "Omega (rad/s^2)",
+                    "Ω (rad/s²)",
                     runs,
-                    &[(CONTROLLER, "omega_rad_s2", "Omega")],
+                    &[(CONTROLLER, "omega_rad_s2", "Ω")],
                     1.0,
                 ));
             }
@@ -188,7 +188,7 @@ pub fn runs_figure(runs: &[(&RunOutput, &str)]) -> Result<Figure, String> {
             for link in 2..=4 {
                 panels.push(angle(
                     &format!("link {link}"),
-                    &format!("q{link} (deg)"),
+                    &format!("q{link} (°)"),
                     &format!("q_goal{link}_rad"),
                     (STATE, &format!("q{link}_rad")),
                     Some(&format!("q_ref{link}_rad")),
@@ -198,7 +198,7 @@ pub fn runs_figure(runs: &[(&RunOutput, &str)]) -> Result<Figure, String> {
             if omega {
                 panels.push(fields_panel(
                     "MRAC",
-                    "Omega (rad/s^2)",
+                    "Ω (rad/s²)",
                     runs,
                     &[
                         (CONTROLLER, "omega2_rad_s2", "link 2"),
@@ -211,8 +211,8 @@ pub fn runs_figure(runs: &[(&RunOutput, &str)]) -> Result<Figure, String> {
             let inputs: Vec<(usize, String, String)> = (2..=4)
                 .flat_map(|l| {
                     [
-                        (INPUT, format!("p_plus_des{l}_pa"), format!("p+ {l}")),
-                        (INPUT, format!("p_minus_des{l}_pa"), format!("p- {l}")),
+                        (INPUT, format!("p_plus_des{l}_pa"), format!("p⁺ {l}")),
+                        (INPUT, format!("p_minus_des{l}_pa"), format!("p⁻ {l}")),
                     ]
                 })
                 .collect();

@@ -354,8 +354,7 @@ fn real_main(command: Command) -> Result<(), Failure> {
                 let figure =
                     softctl_cli::figures::runs_figure(&named).map_err(|e| Failure(2, e))?;
                 prepare_log(out)?;
-                std::fs::write(out, figure.png())
-                    .map_err(|e| Failure(1, format!("{}: {e}", out.display())))?;
+                figure.save(out).map_err(|e| Failure(1, e.to_string()))?;
                 if !json {
                     say!("plot: {}", out.display());
                 }
@@ -410,9 +409,9 @@ fn real_main(command: Command) -> Result<(), Failure> {
             };
             write(&report_path, &markdown)?;
             for (name, figure) in &r.figures {
-                let path = dir.join(name);
-                std::fs::write(&path, figure.png())
-                    .map_err(|e| Failure(1, format!("{}: {e}", path.display())))?;
+                figure
+                    .save(dir.join(name))
+                    .map_err(|e| Failure(1, e.to_string()))?;
             }
             write(&dir.join("report.json"), &json_text)?;
             if json {
@@ -451,8 +450,9 @@ fn real_main(command: Command) -> Result<(), Failure> {
             let plot_path = dir.join(format!("{stem}.png"));
             let plotted = match table.figure(&sweep.keys, &spec, &stem) {
                 Some(figure) => {
-                    std::fs::write(&plot_path, figure.png())
-                        .map_err(|e| Failure(1, format!("{}: {e}", plot_path.display())))?;
+                    figure
+                        .save(&plot_path)
+                        .map_err(|e| Failure(1, e.to_string()))?;
                     true
                 }
                 None => false,

@@ -1,5 +1,7 @@
-//! Line plots as PNG images, for the reports: panels of time series on linear axes with
-//! "nice" ticks, a legend, and labels in an 8×8 bitmap font (no system font needed).
+//! Line plots as PNG images, for the reports: panels of time series on a grid under
+//! one title, each with axes, round ticks, a grid, axis labels and a legend. Drawn by
+//! plotters onto an RGB buffer, labelled in DejaVu Sans embedded in the binary (no
+//! system font is needed), encoded by png.
 //!
 //! ```no_run
 //! use softctl_cli::plot::{Figure, Panel, Series};
@@ -17,7 +19,9 @@
 //! figure.save("sine.png").unwrap();
 //! ```
 
-use std::path::Path;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
 
 /// One line.
 #[derive(Clone, Debug, PartialEq)]
@@ -76,151 +80,40 @@ pub struct Figure {
     pub panels: Vec<Panel>,
 }
 
-const PANEL_W: usize = 560;
-const PANEL_H: usize = 320;
-const TITLE_H: usize = 36;
-/// Plot area inside a panel: margins left, right, top, bottom.
-const MARGIN: (usize, usize, usize, usize) = (72, 16, 40, 40);
-const WHITE: [u8; 3] = [255, 255, 255];
-const GREY: [u8; 3] = [225, 225, 225];
-const INK: [u8; 3] = [40, 40, 40];
-
-/// An RGB image being drawn on.
-struct Canvas {
-    w: usize,
-    h: usize,
-    rgb: Vec<u8>,
+/// Why a figure could not be drawn or written.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// The drawing library failed (e.g. the embedded font could not be read).
+    #[error("drawing the plot: {0}")]
+    Draw(String),
+    /// The PNG file could not be written.
+    #[error("{}: {source}", path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// What the file system said.
+        source: std::io::Error,
+    },
 }
 
-/// A rectangle `x0..x1 × y0..y1` in pixels.
-#[derive(Clone, Copy)]
-struct Rect {
-    x0: usize,
-    y0: usize,
-    x1: usize,
-    y1: usize,
-}
+/// One panel's size in pixels, and the title strip's height.
+const PANEL_W: u32 = 640;
+const PANEL_H: u32 = 360;
+const TITLE_H: u32 = 40;
+/// The family every label is drawn in (DejaVu Sans, registered once).
+const FONT: &str = "sans-serif";
 
-impl Canvas {
-    fn new(w: usize, h: usize) -> Self {
-        Canvas {
-            w,
-            h,
-            rgb: WHITE.repeat(w * h),
-        }
+/// Registers the embedded DejaVu Sans under [`FONT`] (once per process).
+fn register_font() -> Result<(), PlotError> {
+    static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| {
+        plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular()).is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(PlotError::Draw("the embedded font cannot be read".into()))
     }
-
-    fn set(&mut self, x: i64, y: i64, c: [u8; 3], clip: Rect) {
-        if x < clip.x0 as i64 || y < clip.y0 as i64 || x >= clip.x1 as i64 || y >= clip.y1 as i64 {
-            return;
-        }
-        let i = 3 * (y as usize * self.w + x as usize);
-        self.rgb[i..i + 3].copy_from_slice(&c);
-    }
-
-    fn full(&self) -> Rect {
-        Rect {
-            x0: 0,
-            y0: 0,
-            x1: self.w,
-            y1: self.h,
-        }
-    }
-
-    /// A 2-pixel line from `a` to `b` (Bresenham), drawn only inside `clip`.
-    fn line(&mut self, a: (f64, f64), b: (f64, f64), c: [u8; 3], clip: Rect) {
-        let limit = 1e6;
-        if !(a.0.abs() < limit && a.1.abs() < limit && b.0.abs() < limit && b.1.abs() < limit) {
-            return;
-        }
-        let (mut x, mut y) = (a.0.round() as i64, a.1.round() as i64);
-        let (x1, y1) = (b.0.round() as i64, b.1.round() as i64);
-        let (dx, dy) = ((x1 - x).abs(), -(y1 - y).abs());
-        let (sx, sy) = (if x < x1 { 1 } else { -1 }, if y < y1 { 1 } else { -1 });
-        let mut err = dx + dy;
-        loop {
-            self.set(x, y, c, clip);
-            self.set(x + 1, y, c, clip);
-            self.set(x, y + 1, c, clip);
-            if x == x1 && y == y1 {
-                break;
-            }
-            let e2 = 2 * err;
-            if e2 >= dy {
-                err += dy;
-                x += sx;
-            }
-            if e2 <= dx {
-                err += dx;
-                y += sy;
-            }
-        }
-    }
-
-    fn hline(&mut self, x0: usize, x1: usize, y: usize, c: [u8; 3]) {
-        let clip = self.full();
-        for x in x0..=x1 {
-            self.set(x as i64, y as i64, c, clip);
-        }
-    }
-
-    fn vline(&mut self, x: usize, y0: usize, y1: usize, c: [u8; 3]) {
-        let clip = self.full();
-        for y in y0..=y1 {
-            self.set(x as i64, y as i64, c, clip);
-        }
-    }
-
-    /// `text` with its top-left corner at `(x, y)`, each font pixel `scale` pixels.
-    fn text(&mut self, x: usize, y: usize, text: &str, c: [u8; 3], scale: usize) {
-        let clip = self.full();
-        for (i, ch) in text.chars().enumerate() {
-            let glyph = font8x8::legacy::BASIC_LEGACY
-                .get(ch as usize)
-                .copied()
-                .unwrap_or(font8x8::legacy::BASIC_LEGACY[b'?' as usize]);
-            for (row, bits) in glyph.iter().enumerate() {
-                for col in 0..8 {
-                    if bits & (1 << col) != 0 {
-                        for dy in 0..scale {
-                            for dx in 0..scale {
-                                self.set(
-                                    (x + (i * 8 + col) * scale + dx) as i64,
-                                    (y + row * scale + dy) as i64,
-                                    c,
-                                    clip,
-                                );
-                            }
-                        }
-                    }
-                }
-            }
-        }
-    }
-}
-
-/// Width in pixels of `text` at `scale`.
-fn text_width(text: &str, scale: usize) -> usize {
-    text.chars().count() * 8 * scale
-}
-
-/// Ticks covering `[lo, hi]`: a step of 1, 2 or 5 × 10ᵏ giving 4–8 ticks, and the
-/// decimals that step needs.
-pub fn ticks(lo: f64, hi: f64) -> (Vec<f64>, usize) {
-    if !(lo.is_finite() && hi.is_finite()) || hi <= lo {
-        return (vec![lo], 0);
-    }
-    let raw = (hi - lo) / 5.0;
-    let mag = 10f64.powf(raw.log10().floor());
-    let step = [1.0, 2.0, 5.0, 10.0]
-        .iter()
-        .map(|m| m * mag)
-        .find(|s| (hi - lo) / s <= 8.0)
-        .unwrap_or(10.0 * mag);
-    let first = (lo / step).ceil() as i64;
-    let last = (hi / step).floor() as i64;
-    let decimals = (-step.log10().floor()).max(0.0) as usize;
-    ((first..=last).map(|k| k as f64 * step).collect(), decimals)
 }
 
 /// The range of the series' finite values, widened a little (and made non-empty).
@@ -240,152 +133,157 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// Decimals a tick label of an axis over `[lo, hi]` needs (plotters puts about ten
+/// round ticks on it).
+fn decimals(lo: f64, hi: f64) -> usize {
+    (-((hi - lo) / 10.0).log10().floor()).clamp(0.0, 12.0) as usize
+}
+
+/// A tick label with `decimals` places, never "−0".
+fn tick_label(v: f64, decimals: usize) -> String {
+    let v = if v.abs() < 0.5 * 10f64.powi(-(decimals as i32)) {
+        0.0
+    } else {
+        v
+    };
+    format!("{v:.decimals$}")
+}
+
+fn draw_error<E: std::error::Error>(e: E) -> PlotError {
+    PlotError::Draw(e.to_string())
+}
+
 impl Figure {
     /// The figure as an RGB image: width, height and the pixels row by row.
-    pub fn render(&self) -> (usize, usize, Vec<u8>) {
+    pub fn render(&self) -> Result<(usize, usize, Vec<u8>), PlotError> {
+        register_font()?;
         let columns = self.columns.max(1);
         let rows = self.panels.len().div_ceil(columns).max(1);
-        let mut c = Canvas::new(columns * PANEL_W, TITLE_H + rows * PANEL_H);
-        c.text(12, 10, &self.title, INK, 2);
-        for (i, panel) in self.panels.iter().enumerate() {
-            let (px, py) = ((i % columns) * PANEL_W, TITLE_H + (i / columns) * PANEL_H);
-            draw_panel(&mut c, panel, px, py);
+        let (w, h) = (columns as u32 * PANEL_W, TITLE_H + rows as u32 * PANEL_H);
+        let mut rgb = vec![255u8; 3 * w as usize * h as usize];
+        {
+            let root = BitMapBackend::with_buffer(&mut rgb, (w, h)).into_drawing_area();
+            let (top, grid) = root.split_vertically(TITLE_H);
+            top.draw_text(&self.title, &(FONT, 22).into_font().color(&BLACK), (12, 10))
+                .map_err(draw_error)?;
+            let cells = grid.split_evenly((rows, columns));
+            for (panel, cell) in self.panels.iter().zip(&cells) {
+                draw_panel(cell, panel).map_err(draw_error)?;
+            }
+            root.present().map_err(draw_error)?;
         }
-        (c.w, c.h, c.rgb)
+        Ok((w as usize, h as usize, rgb))
     }
 
     /// The figure as a PNG file's bytes.
-    pub fn png(&self) -> Vec<u8> {
-        let (w, h, rgb) = self.render();
+    pub fn png(&self) -> Result<Vec<u8>, PlotError> {
+        let (w, h, rgb) = self.render()?;
         let mut out = Vec::new();
-        {
-            let mut e = png::Encoder::new(&mut out, w as u32, h as u32);
-            e.set_color(png::ColorType::Rgb);
-            e.set_depth(png::BitDepth::Eight);
-            e.set_compression(png::Compression::High);
-            // Writing into memory fails only on an encoder bug.
-            let mut writer = e.write_header().expect("a PNG header in memory");
-            writer.write_image_data(&rgb).expect("PNG data in memory");
-        }
-        out
+        let mut e = png::Encoder::new(&mut out, w as u32, h as u32);
+        e.set_color(png::ColorType::Rgb);
+        e.set_depth(png::BitDepth::Eight);
+        e.set_compression(png::Compression::High);
+        let mut writer = e.write_header().map_err(draw_error)?;
+        writer.write_image_data(&rgb).map_err(draw_error)?;
+        writer.finish().map_err(draw_error)?;
+        Ok(out)
     }
 
     /// Writes the PNG file.
-    pub fn save(&self, path: impl AsRef<Path>) -> std::io::Result<()> {
-        std::fs::write(path, self.png())
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<(), PlotError> {
+        let path = path.as_ref();
+        std::fs::write(path, self.png()?).map_err(|source| PlotError::Write {
+            path: path.to_path_buf(),
+            source,
+        })
     }
 }
 
-fn draw_panel(c: &mut Canvas, panel: &Panel, px: usize, py: usize) {
-    let area = Rect {
-        x0: px + MARGIN.0,
-        y0: py + MARGIN.2,
-        x1: px + PANEL_W - MARGIN.1,
-        y1: py + PANEL_H - MARGIN.3,
-    };
-    let (x_lo, x_hi) = range(
-        panel
-            .series
-            .iter()
-            .flat_map(|s| s.points.iter().map(|p| p.0)),
-    );
-    let (y_lo, y_hi) = range(
-        panel
-            .series
-            .iter()
-            .flat_map(|s| s.points.iter().map(|p| p.1)),
-    );
-    let to_px = |x: f64, y: f64| {
-        (
-            area.x0 as f64 + (x - x_lo) / (x_hi - x_lo) * (area.x1 - area.x0) as f64,
-            area.y1 as f64 - (y - y_lo) / (y_hi - y_lo) * (area.y1 - area.y0) as f64,
-        )
-    };
-    c.text(px + MARGIN.0, py + 6, &panel.title, INK, 1);
-    c.text(px + 8, py + 22, &panel.y_label, INK, 1);
-    let (xt, xd) = ticks(x_lo, x_hi);
-    for x in xt {
-        let (sx, _) = to_px(x, y_lo);
-        let sx = sx.round() as usize;
-        c.vline(sx, area.y0, area.y1, GREY);
-        let label = format!("{x:.xd$}");
-        c.text(
-            sx.saturating_sub(text_width(&label, 1) / 2),
-            area.y1 + 6,
-            &label,
-            INK,
-            1,
-        );
-    }
-    let (yt, yd) = ticks(y_lo, y_hi);
-    for y in yt {
-        let (_, sy) = to_px(x_lo, y);
-        let sy = sy.round() as usize;
-        c.hline(area.x0, area.x1, sy, GREY);
-        let label = format!("{y:.yd$}");
-        c.text(
-            area.x0.saturating_sub(text_width(&label, 1) + 6),
-            sy.saturating_sub(4),
-            &label,
-            INK,
-            1,
-        );
-    }
-    c.text(
-        (area.x0 + area.x1) / 2 - text_width(&panel.x_label, 1) / 2,
-        area.y1 + 20,
-        &panel.x_label,
-        INK,
-        1,
-    );
-    c.hline(area.x0, area.x1, area.y1, INK);
-    c.hline(area.x0, area.x1, area.y0, INK);
-    c.vline(area.x0, area.y0, area.y1, INK);
-    c.vline(area.x1, area.y0, area.y1, INK);
+/// One panel: axes on the data's range, a light grid at plotters' round ticks, the
+/// lines (broken at non-finite points) and, if any line is named, a legend.
+fn draw_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    panel: &Panel,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let points = || panel.series.iter().flat_map(|s| s.points.iter());
+    let (x_lo, x_hi) = range(points().map(|p| p.0));
+    let (y_lo, y_hi) = range(points().map(|p| p.1));
+    let mut chart = ChartBuilder::on(area)
+        .caption(&panel.title, (FONT, 16))
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(64)
+        .build_cartesian_2d(x_lo..x_hi, y_lo..y_hi)?;
+    let (xd, yd) = (decimals(x_lo, x_hi), decimals(y_lo, y_hi));
+    chart
+        .configure_mesh()
+        .x_label_formatter(&|v| tick_label(*v, xd))
+        .y_label_formatter(&|v| tick_label(*v, yd))
+        .x_desc(&panel.x_label)
+        .y_desc(&panel.y_label)
+        .label_style((FONT, 12))
+        .axis_desc_style((FONT, 13))
+        .bold_line_style(RGBColor(225, 225, 225))
+        .light_line_style(RGBColor(244, 244, 244))
+        .draw()?;
     for s in &panel.series {
-        for w in s.points.windows(2) {
-            let (a, b) = (w[0], w[1]);
-            if a.0.is_finite() && a.1.is_finite() && b.0.is_finite() && b.1.is_finite() {
-                c.line(to_px(a.0, a.1), to_px(b.0, b.1), s.color, area);
+        let colour = RGBColor(s.color[0], s.color[1], s.color[2]);
+        let mut named = false;
+        for run in s
+            .points
+            .split(|p| !(p.0.is_finite() && p.1.is_finite()))
+            .filter(|run| !run.is_empty())
+        {
+            let drawn =
+                chart.draw_series(LineSeries::new(run.iter().copied(), colour.stroke_width(2)))?;
+            if !named && !s.label.is_empty() {
+                drawn.label(s.label.as_str()).legend(move |(x, y)| {
+                    PathElement::new([(x, y), (x + 18, y)], colour.stroke_width(2))
+                });
+                named = true;
             }
         }
     }
-    // Legend, top right inside the axes.
-    let widest = panel
-        .series
-        .iter()
-        .map(|s| text_width(&s.label, 1))
-        .max()
-        .unwrap_or(0);
-    let lx = area.x1.saturating_sub(widest + 36);
-    for (i, s) in panel.series.iter().enumerate() {
-        let ly = area.y0 + 6 + 12 * i;
-        for dy in 0..2 {
-            c.hline(lx, lx + 18, ly + 3 + dy, s.color);
-        }
-        c.text(lx + 24, ly, &s.label, INK, 1);
+    if panel.series.iter().any(|s| !s.label.is_empty()) {
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.7))
+            .border_style(RGBColor(160, 160, 160))
+            .label_font((FONT, 12))
+            .draw()?;
     }
+    Ok(())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    /// Pixels of colour `c`, as `(x, y)`.
+    fn pixels_of(w: usize, rgb: &[u8], c: [u8; 3]) -> Vec<(usize, usize)> {
+        rgb.chunks(3)
+            .enumerate()
+            .filter(|(_, p)| *p == c)
+            .map(|(i, _)| (i % w, i / w))
+            .collect()
+    }
+
     #[test]
-    fn ticks_are_round_and_cover_the_range() {
-        let (t, d) = ticks(0.0, 60.0);
-        assert_eq!(t, vec![0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0]);
-        assert_eq!(d, 0);
-        let (t, d) = ticks(-0.23, 0.21);
-        assert_eq!(d, 1);
-        assert!(t.first().unwrap() >= &-0.23 && t.last().unwrap() <= &0.21 && t.len() >= 4);
-        assert_eq!(ticks(1.0, 1.0).0, vec![1.0]);
+    fn tick_labels_carry_the_decimals_their_axis_needs_and_no_negative_zero() {
+        assert_eq!(decimals(0.0, 60.0), 0);
+        assert_eq!(decimals(-0.23, 0.21), 2);
+        assert_eq!(decimals(0.0, 1.0), 1);
+        assert_eq!(tick_label(20.0, 0), "20");
+        assert_eq!(tick_label(-1e-17, 2), "0.00");
+        assert_eq!(tick_label(-0.05, 2), "-0.05");
     }
 
     #[test]
     fn a_line_lands_where_its_values_say_and_the_png_decodes_to_the_pixels() {
-        // A horizontal line at the middle of the y range: its pixels are the middle row
-        // of the plot area.
+        // A horizontal line at y = 0 and a vertical one from −1 to 1 at x = 0: the
+        // horizontal line's row is the middle of the vertical line's extent, and it
+        // runs from the vertical line to the right.
         let f = Figure {
             title: "t".into(),
             columns: 1,
@@ -394,24 +292,73 @@ mod tests {
                 x_label: String::new(),
                 y_label: String::new(),
                 series: vec![
-                    Series::new("a", 1, vec![(0.0, 0.0), (1.0, 0.0)]),
+                    Series::new("", 1, vec![(0.0, 0.0), (1.0, 0.0)]),
                     Series::new("", 2, vec![(0.0, -1.0), (0.0, 1.0)]),
                 ],
             }],
         };
-        let (w, h, rgb) = f.render();
-        let area_mid = TITLE_H + MARGIN.2 + (PANEL_H - MARGIN.2 - MARGIN.3) / 2;
-        let x = MARGIN.0 + 200;
-        let at = |x: usize, y: usize| &rgb[3 * (y * w + x)..3 * (y * w + x) + 3];
-        assert_eq!(at(x, area_mid), PALETTE[1]);
-        assert_eq!(at(x, area_mid - 20), WHITE);
+        let (w, h, rgb) = f.render().unwrap();
+        assert_eq!((w, h), (PANEL_W as usize, (TITLE_H + PANEL_H) as usize));
+        let flat = pixels_of(w, &rgb, PALETTE[1]);
+        let upright = pixels_of(w, &rgb, PALETTE[2]);
+        assert!(flat.len() > 400 && upright.len() > 400);
+        let (y_min, y_max) = upright
+            .iter()
+            .fold((usize::MAX, 0), |(lo, hi), p| (lo.min(p.1), hi.max(p.1)));
+        let mid = (y_min + y_max) as f64 / 2.0;
+        assert!(flat.iter().all(|p| (p.1 as f64 - mid).abs() <= 2.0));
+        // The axes pad the data's range by 5 % at each end, so a line over the whole
+        // x range spans 1/1.1 of the plot area's width (and the upright one 2/2.2 of
+        // its height): the plot area is most of the panel.
+        let x_left = upright.iter().map(|p| p.0).min().unwrap();
+        let x_right = flat.iter().map(|p| p.0).max().unwrap();
+        let span = (x_right - x_left) as f64;
+        let plot_w = span / (1.0 / 1.1);
+        let tall = (y_max - y_min) as f64 / (2.0 / 2.2);
+        assert!(plot_w > 0.6 * w as f64 && plot_w < w as f64, "{plot_w}");
+        assert!(
+            tall > 0.6 * PANEL_H as f64 && tall < PANEL_H as f64,
+            "{tall}"
+        );
         // The PNG holds exactly these pixels.
-        let png = f.png();
+        let png = f.png().unwrap();
         let decoder = png::Decoder::new(std::io::Cursor::new(png));
         let mut reader = decoder.read_info().unwrap();
         let mut buf = vec![0; reader.output_buffer_size().unwrap()];
         let info = reader.next_frame(&mut buf).unwrap();
         assert_eq!((info.width as usize, info.height as usize), (w, h));
         assert_eq!(&buf[..info.buffer_size()], &rgb[..]);
+    }
+
+    #[test]
+    fn titles_labels_and_legends_are_drawn_in_the_embedded_font() {
+        let panel = |title: &str, label: &str| Panel {
+            title: title.into(),
+            x_label: String::new(),
+            y_label: String::new(),
+            series: vec![Series::new(label, 1, vec![(0.0, 0.0), (1.0, 1.0)])],
+        };
+        let ink = |f: &Figure| {
+            let (w, _, rgb) = f.render().unwrap();
+            // Dark pixels in the title strip and in the top right (the legend).
+            let title = rgb[..3 * w * TITLE_H as usize]
+                .chunks(3)
+                .filter(|p| p.iter().all(|&c| c < 100))
+                .count();
+            (title, pixels_of(w, &rgb, [0, 0, 0]).len())
+        };
+        let bare = ink(&Figure {
+            title: String::new(),
+            columns: 1,
+            panels: vec![panel("", "")],
+        });
+        let named = ink(&Figure {
+            title: "King Louie, 3 lb".into(),
+            columns: 1,
+            panels: vec![panel("link 2", "q (deg)")],
+        });
+        assert_eq!(bare.0, 0);
+        assert!(named.0 > 50, "{named:?}");
+        assert!(named.1 > bare.1 + 50, "{named:?} vs {bare:?}");
     }
 }

@@ -1267,7 +1267,7 @@ fn figures(parts: &[Part], runs: &BTreeMap<Job, RunOutput>) -> Vec<(String, Figu
     if parts.contains(&Part::Table1) {
         a.push(panel(
             "Table I: the Grub with 3 lb",
-            "q (deg)",
+            "q (°)",
             &pick(
                 runs,
                 &[
@@ -1292,7 +1292,7 @@ fn figures(parts: &[Part], runs: &BTreeMap<Job, RunOutput>) -> Vec<(String, Figu
         for link in 2..=4 {
             a.push(panel(
                 &format!("Table II: King Louie link {link}, 3 lb unknown"),
-                &format!("q{link} (deg)"),
+                &format!("q{link} (°)"),
                 &lines,
                 (REFERENCE, &format!("q_goal{link}_rad")),
                 (STATE, &format!("q{link}_rad")),
