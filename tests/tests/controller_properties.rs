@@ -132,11 +132,11 @@ proptest! {
         let control = if pid {
             MuscleControl::Pid(softctl_adapt::pid::IsaGains { kc: 0.5, ti: 0.3, td: 0.0 })
         } else {
-            MuscleControl::Mpc {
-                models: [PamLinear::from_array([97.7, 11.6, 84.5]); MUSCLES],
-                q: 1.0,
-                r: 20.0,
-            }
+            MuscleControl::mpc(
+                [PamLinear::from_array([97.7, 11.6, 84.5]); MUSCLES],
+                1.0,
+                20.0,
+            )
         };
         let settings = CarrSettings {
             carr,

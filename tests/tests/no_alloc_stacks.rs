@@ -194,14 +194,7 @@ fn the_shipped_carr_mpc_and_ilc_stacks_never_allocate() {
     // Paper B's X-axis experiment, 500 s: 25 wavelengths.
     let reference = Sine::new([0.2, 0.0], [0.05, 0.0]);
     let model = PamLinear::from_array([100.0, 13.8, 235.3]);
-    let (carr, x0, mut mpc) = carr_stack(
-        MuscleControl::Mpc {
-            models: [model; MUSCLES],
-            q: 1.0,
-            r: 20.0,
-        },
-        None,
-    );
+    let (carr, x0, mut mpc) = carr_stack(MuscleControl::mpc([model; MUSCLES], 1.0, 20.0), None);
     let (x, solved) = drive(&carr, x0, &mut mpc, &reference, 0.05, 50);
     assert!(solved >= 9_980, "only {solved} optimal ticks");
     assert!(x.iter().all(|v| v.is_finite()));
@@ -310,14 +303,7 @@ fn nan_bursts_and_a_stuck_sensor_never_reach_an_actuator() {
     // The CARR: NaN encoder bursts under MPC.
     let reference = Sine::new([0.2, 0.0], [0.05, 0.0]);
     let model = PamLinear::from_array([100.0, 13.8, 235.3]);
-    let (carr, x0, mut mpc) = carr_stack(
-        MuscleControl::Mpc {
-            models: [model; MUSCLES],
-            q: 1.0,
-            r: 20.0,
-        },
-        None,
-    );
+    let (carr, x0, mut mpc) = carr_stack(MuscleControl::mpc([model; MUSCLES], 1.0, 20.0), None);
     through_fault(
         &mut mpc,
         carr.measure(&x0),

@@ -258,11 +258,7 @@ fn main() {
     for (name, control) in [
         (
             "CARR MPC single (4 muscles, T = 10)",
-            carr::MuscleControl::Mpc {
-                models: [model; 4],
-                q: 1.0,
-                r: 20.0,
-            },
+            carr::MuscleControl::mpc([model; 4], 1.0, 20.0),
         ),
         (
             "CARR PID (4 muscles)",

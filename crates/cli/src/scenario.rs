@@ -345,6 +345,9 @@ pub struct MpcSection {
     /// King Louie: the Coupling-Torque split.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub split: Option<Split>,
+    /// The solver's budget of working-set changes per step (default 500).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_iter: Option<u32>,
 }
 
 /// An adaptation gain: one for every parameter, one per parameter (every link alike),

@@ -91,6 +91,12 @@ fn every_bad_input_exits_two_naming_the_file_the_line_and_the_key() {
             Some(11),
         ),
         (
+            "an iteration budget of 0",
+            GOOD.replace("horizon = 20", "horizon = 20\nmax_iter = 0"),
+            "controller.mpc.max_iter",
+            Some(12),
+        ),
+        (
             "event after the end",
             GOOD.replace(
                 "seed = 3",

@@ -118,6 +118,41 @@ fn the_grub_experiments_give_the_readme_figures() {
 }
 
 #[test]
+fn an_iteration_budget_caps_every_solve_and_still_applies_a_feasible_input() {
+    // The Grub's Table I steps for 25 s (two setpoint switches): the default budget
+    // never binds, so some solves need more than one working-set change; a budget of
+    // one caps every solve, the capped ones are counted as solver failures, and the
+    // inputs stay finite and inside the valves' range.
+    use softctl_cli::engine::{CONTROLLER, INPUT};
+    let base = ["duration_s=25"];
+    let free = run(&load("grub/table1_mrac_mpc.toml", &base), &SILENT).unwrap();
+    let capped = run(
+        &load(
+            "grub/table1_mrac_mpc.toml",
+            &["duration_s=25", "controller.mpc.max_iter=1"],
+        ),
+        &SILENT,
+    )
+    .unwrap();
+    let iterations = |o: &softctl_cli::RunOutput| {
+        o.memory
+            .column(CONTROLLER, "solver_iterations")
+            .unwrap()
+            .into_iter()
+            .fold(0.0, f64::max)
+    };
+    assert!(iterations(&free) > 1.0);
+    assert_eq!(free.metrics.get("solver_failures"), Some(0.0));
+    assert_eq!(iterations(&capped), 1.0);
+    assert!(capped.metrics.get("solver_failures").unwrap() > 0.0);
+    let p_max = softctl_plant::grub::Grub::default().params.joint.p_max;
+    for field in ["p_plus_des_pa", "p_minus_des_pa"] {
+        let u = capped.memory.column(INPUT, field).unwrap();
+        assert!(u.iter().all(|p| p.is_finite() && (0.0..=p_max).contains(p)));
+    }
+}
+
+#[test]
 fn the_rls_inertia_is_within_five_percent_0_4_s_after_the_first_step_over_five_seeds() {
     // From a tenfold-low guess (0.01 kg·m²), 100 Hz sensors under the 20 Hz MPC, the
     // truth 0.0999 kg·m² (paper A: ±5 % within 0.4 s of the first step).

@@ -23,7 +23,9 @@ use crate::ilc::{Ilc, IlcSettings, QFilter};
 use crate::pid::{AntiWindup, IsaGains, Pid, PidSettings};
 use crate::stacks::grub::StackError;
 use nalgebra::{SMatrix, SVector, Vector1, Vector2};
-use softctl_mpc::{AnkleMpc, Limits, LinearModel, MpcSettings, Preview, Scaling, Weights};
+use softctl_mpc::{
+    ActiveSetSettings, AnkleMpc, Limits, LinearModel, MpcSettings, Preview, Scaling, Weights,
+};
 use softctl_plant::carr::{Carr, LengthScale, MUSCLES};
 use softctl_plant::pam_linear::PamLinear;
 
@@ -68,6 +70,9 @@ pub enum MuscleControl {
         q: f64,
         /// Input-rate weight r (paper B: 20).
         r: f64,
+        /// The solver's budget of working-set changes per step (see
+        /// `softctl_mpc::ActiveSetSettings::max_iter`; default 500).
+        max_iter: u32,
     },
 }
 
@@ -84,6 +89,18 @@ pub struct CarrSettings {
     pub length_op: [f64; MUSCLES],
     /// The per-muscle controller.
     pub control: MuscleControl,
+}
+
+impl MuscleControl {
+    /// MPC on `models` with weights `q`, `r` and the solver's default iteration budget.
+    pub fn mpc(models: [PamLinear; MUSCLES], q: f64, r: f64) -> Self {
+        MuscleControl::Mpc {
+            models,
+            q,
+            r,
+            max_iter: ActiveSetSettings::default().max_iter,
+        }
+    }
 }
 
 /// One muscle's MPC.
@@ -175,7 +192,13 @@ fn build_pid(gains: IsaGains, dt: f64) -> Result<Pid, StackError> {
     Ok(pid)
 }
 
-fn build_mpc(model: &PamLinear, q: f64, r: f64, dt: f64) -> Result<MuscleMpc, StackError> {
+fn build_mpc(
+    model: &PamLinear,
+    q: f64,
+    r: f64,
+    max_iter: u32,
+    dt: f64,
+) -> Result<MuscleMpc, StackError> {
     let d = softctl_plant::zoh(&model.state_space(), dt);
     let linear = LinearModel {
         a: d.a,
@@ -194,7 +217,13 @@ fn build_mpc(model: &PamLinear, q: f64, r: f64, dt: f64) -> Result<MuscleMpc, St
         &weights,
         &limits,
         &Scaling::default(),
-        &MpcSettings::default(),
+        &MpcSettings {
+            solver: ActiveSetSettings {
+                max_iter,
+                ..ActiveSetSettings::default()
+            },
+            ..MpcSettings::default()
+        },
     )?;
     let b = Vector2::new(d.b[(0, 0)], d.b[(1, 0)]);
     Ok(MuscleMpc {
@@ -251,9 +280,12 @@ impl<S: AsRef<[f64]> + AsMut<[f64]>> CarrStack<S> {
                     )?)
                 })?)
             }
-            MuscleControl::Mpc { models, q, r } => {
-                Loops::Mpc(try_array(|i| build_mpc(&models[i], q, r, dt))?)
-            }
+            MuscleControl::Mpc {
+                models,
+                q,
+                r,
+                max_iter,
+            } => Loops::Mpc(try_array(|i| build_mpc(&models[i], q, r, max_iter, dt))?),
         };
         Ok(CarrStack {
             settings: *settings,
@@ -348,8 +380,16 @@ impl<S: AsRef<[f64]> + AsMut<[f64]>> Controller<NY, NU, NR> for CarrStack<S> {
                     *p = fresh;
                 }
             }
-            (Loops::Mpc(m), MuscleControl::Mpc { models, q, r }) => {
-                if let Ok(fresh) = try_array(|i| build_mpc(&models[i], q, r, dt)) {
+            (
+                Loops::Mpc(m),
+                MuscleControl::Mpc {
+                    models,
+                    q,
+                    r,
+                    max_iter,
+                },
+            ) => {
+                if let Ok(fresh) = try_array(|i| build_mpc(&models[i], q, r, max_iter, dt)) {
                     *m = fresh;
                 }
             }

@@ -22,7 +22,10 @@ use crate::regressor::{grub as grub_regressor, GRUB_PARAMS};
 use crate::rls::{GrubInertiaEstimator, RlsSettings};
 use crate::AdaptError;
 use nalgebra::{SMatrix, SVector, Vector1, Vector2, Vector3, Vector4};
-use softctl_mpc::{GrubMpc, Limits, LinearModel, MpcError, MpcSettings, Preview, Scaling, Weights};
+use softctl_mpc::{
+    ActiveSetSettings, GrubMpc, Limits, LinearModel, MpcError, MpcSettings, Preview, Scaling,
+    Weights,
+};
 use softctl_plant::discretize::expm_and_integral;
 use softctl_plant::grub::{Grub, GrubParams};
 use softctl_plant::units::PA_PER_PSI;
@@ -388,6 +391,10 @@ pub struct GrubMpcSettings {
     pub theta0: SMatrix<f64, GRUB_PARAMS, 1>,
     /// The RLS inertia estimate alongside (`None`: off).
     pub inertia_estimate: Option<InertiaEstimateSettings>,
+    /// The solver's budget of working-set changes per step: when it is hit, the step
+    /// reports `IterationLimit` and applies its last iterate clipped to the box and
+    /// rate window (see `softctl_mpc::ActiveSetSettings::max_iter`).
+    pub max_iter: u32,
 }
 
 impl Default for GrubMpcSettings {
@@ -413,6 +420,7 @@ impl Default for GrubMpcSettings {
             mrac: None,
             theta0: SMatrix::zeros(),
             inertia_estimate: None,
+            max_iter: ActiveSetSettings::default().max_iter,
         }
     }
 }
@@ -565,6 +573,10 @@ impl GrubProblem {
             scaling: Scaling::inputs(PA_PER_PSI),
             mpc: MpcSettings {
                 control_horizon: settings.control_horizon,
+                solver: ActiveSetSettings {
+                    max_iter: settings.max_iter,
+                    ..ActiveSetSettings::default()
+                },
                 ..MpcSettings::default()
             },
         }

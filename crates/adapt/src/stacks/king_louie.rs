@@ -41,7 +41,9 @@ use crate::regressor::{king_louie as kl_regressor, KING_LOUIE_LINKS, KING_LOUIE_
 use crate::stacks::grub::StackError;
 use nalgebra::{SMatrix, SVector, Vector1};
 use softctl_mpc::coupling_torque::{joint_inputs, joint_states};
-use softctl_mpc::{CouplingTorqueMpc, Limits, MpcSettings, Preview, Scaling, Weights};
+use softctl_mpc::{
+    ActiveSetSettings, CouplingTorqueMpc, Limits, MpcSettings, Preview, Scaling, Weights,
+};
 use softctl_plant::discretize::expm_and_integral;
 use softctl_plant::king_louie::{ArmTerms, CouplingSplit, KingLouie, INPUTS, JOINTS, STATES};
 use softctl_plant::units::PA_PER_PSI;
@@ -181,6 +183,10 @@ pub struct CtMpcSettings {
     pub theta0: Theta,
     /// The model MRAC's regressor reads.
     pub regressor: RegressorForm,
+    /// Each joint solver's budget of working-set changes per step: when it is hit, the
+    /// joint reports `IterationLimit` and applies its last iterate clipped to the box
+    /// and rate window (see `softctl_mpc::ActiveSetSettings::max_iter`).
+    pub max_iter: u32,
 }
 
 impl Default for CtMpcSettings {
@@ -200,6 +206,7 @@ impl Default for CtMpcSettings {
             mrac: None,
             theta0: Theta::zeros(),
             regressor: RegressorForm::Gravity,
+            max_iter: ActiveSetSettings::default().max_iter,
         }
     }
 }
@@ -433,6 +440,10 @@ impl CtMpcStack {
         };
         let mpc_settings = MpcSettings {
             control_horizon: Some(settings.control_horizon),
+            solver: ActiveSetSettings {
+                max_iter: settings.max_iter,
+                ..ActiveSetSettings::default()
+            },
             ..MpcSettings::default()
         };
         let form = model.paper_form(x0);

@@ -411,6 +411,10 @@ pub fn prepare(file: &ScenarioFile) -> Result<Prepared, RunError> {
                     models: models.per_muscle(kind == ControllerKind::MpcDual),
                     q: non_negative("controller.mpc.q", m.q.unwrap_or(1.0))?,
                     r: positive("controller.mpc.r", m.r.unwrap_or(20.0))?,
+                    max_iter: super::max_iter(
+                        &m,
+                        softctl_mpc::ActiveSetSettings::default().max_iter,
+                    )?,
                 }
             }
         })

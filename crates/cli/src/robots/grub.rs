@@ -236,6 +236,7 @@ fn mpc_settings(
                 }
                 s.control_horizon = Some(n);
             }
+            s.max_iter = super::max_iter(m, s.max_iter)?;
             unused(
                 m.q_terminal.is_some(),
                 "controller.mpc.q_terminal",

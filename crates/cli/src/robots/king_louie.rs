@@ -206,6 +206,7 @@ fn settings(
                 }
                 s.control_horizon = n;
             }
+            s.max_iter = super::max_iter(m, s.max_iter)?;
             unused(
                 m.r.is_some(),
                 "controller.mpc.r",

@@ -316,6 +316,19 @@ fn positive(key: &str, v: f64) -> Check<f64> {
     }
 }
 
+/// `controller.mpc.max_iter`, if given: the solver's budget of working-set changes
+/// per step (at least 1), or `default`.
+fn max_iter(m: &crate::scenario::MpcSection, default: u32) -> Check<u32> {
+    match m.max_iter {
+        None => Ok(default),
+        Some(0) => Err(FieldError::new(
+            "controller.mpc.max_iter",
+            "must be at least 1, got 0",
+        )),
+        Some(n) => Ok(n),
+    }
+}
+
 fn non_negative(key: &str, v: f64) -> Check<f64> {
     if v.is_finite() && v >= 0.0 {
         Ok(v)

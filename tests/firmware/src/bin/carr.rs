@@ -36,7 +36,7 @@ fn main() -> ! {
         scale: LengthScale::default(),
         dt: replay.dt,
         length_op,
-        control: MuscleControl::Mpc { models, q, r },
+        control: MuscleControl::mpc(models, q, r),
     };
     let stack: &'static mut CarrStack<Buffer> = cortex_m::singleton!(: CarrStack<Buffer> =
         CarrStack::new(&settings, None).unwrap_or_else(|e| fail(format_args!("{e}"))))
