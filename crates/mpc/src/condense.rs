@@ -67,6 +67,8 @@ pub struct Condensed<
     markov: [SMatrix<f64, NY, NU>; N],
     markov_sum: [SMatrix<f64, NY, NU>; N],
     y_free: [SVector<f64, NY>; N],
+    /// Weighted output errors of the free response, `Q_k (y_free,k − r_k)` (scaled).
+    error: [SVector<f64, NY>; N],
     /// The QP (`H`, `A` fixed between setups; `f` and bounds refreshed by `update`).
     pub(crate) qp: DenseQp<NZ, NM>,
 }
@@ -115,6 +117,7 @@ impl<
             markov: [SMatrix::zeros(); N],
             markov_sum: [SMatrix::zeros(); N],
             y_free: [SVector::zeros(); N],
+            error: [SVector::zeros(); N],
             qp: DenseQp::new(),
         };
         c.set_all(model, weights, limits, scaling, horizon, nc)?;
@@ -273,13 +276,16 @@ impl<
         // Free moves jj ≤ ii < nc − 1, lag d = ii − jj.
         for d in 0..nc.saturating_sub(1) {
             let mut sum = SMatrix::<f64, NU, NU>::zeros();
-            for p in 0..nh - d {
-                // The block whose last (terminal) term is this p: ii = N − 1 − p.
+            // The block whose last (terminal) term is p has ii = N − 1 − p; it is a free
+            // move's block (d ≤ ii < nc − 1) for p from N − nc + 1 on.
+            let first_block = (nh + 1).saturating_sub(nc).min(nh - d);
+            for p in 0..first_block {
+                sum += self.markov[p + d].transpose() * qg[p];
+            }
+            for p in first_block..nh - d {
                 let ii = nh - 1 - p;
-                if ii >= d && ii + 1 < nc {
-                    let blk = sum + self.markov[p + d].transpose() * qtg[p];
-                    self.add_block(ii - d, ii, &blk);
-                }
+                let blk = sum + self.markov[p + d].transpose() * qtg[p];
+                self.add_block(ii - d, ii, &blk);
                 sum += self.markov[p + d].transpose() * qg[p];
             }
         }
@@ -290,14 +296,16 @@ impl<
             qg[p] = w * self.markov_sum[p];
         }
         for jj in 0..nc {
+            // Left factor Γ_{k+1, jj}: G_{p + ii − jj} for a free move, the running sum
+            // for the held move itself.
+            let left = if jj == ii {
+                &self.markov_sum[..nh - ii]
+            } else {
+                &self.markov[ii - jj..nh - jj]
+            };
             let mut blk = SMatrix::<f64, NU, NU>::zeros();
-            for p in 0..nh - ii {
-                let left = if jj == ii {
-                    &self.markov_sum[p]
-                } else {
-                    &self.markov[p + ii - jj]
-                };
-                blk += left.transpose() * qg[p];
+            for (l, g) in left.iter().zip(&qg[..nh - ii]) {
+                blk += l.transpose() * g;
             }
             self.add_block(jj, ii, &blk);
         }
@@ -413,15 +421,25 @@ impl<
             x = self.a * x + disturbance(kk);
             self.y_free[kk] = self.c * x;
         }
-        // Linear term.
+        // Linear term: f_jj = Σ_{kk ≥ jj} Γ_{kk+1, jj}ᵀ e_kk, summed over kk in order.
+        let nh = self.horizon;
+        for kk in 0..nh {
+            self.error[kk] = self.q_at(kk) * (self.y_free[kk] - setpoint(kk).component_div(&sy));
+        }
         self.qp.f[..self.qp.n].fill(0.0);
-        for kk in (0..N).take(self.horizon) {
-            let e = self.q_at(kk) * (self.y_free[kk] - setpoint(kk).component_div(&sy));
-            for jj in 0..nc.min(kk + 1) {
-                let fj = self.gamma(kk, jj).expect("jj ≤ kk").tr_mul(&e);
-                for a in 0..NU {
-                    self.qp.f[jj * NU + a] += fj[a];
-                }
+        for jj in 0..nc {
+            // Γ_{kk+1, jj} = G_{kk − jj} for a free move, the running sum for the held one.
+            let gamma = if jj + 1 == nc {
+                &self.markov_sum[..nh - jj]
+            } else {
+                &self.markov[..nh - jj]
+            };
+            let mut fj = SVector::<f64, NU>::zeros();
+            for (g, e) in gamma.iter().zip(&self.error[jj..nh]) {
+                fj += g.tr_mul(e);
+            }
+            for a in 0..NU {
+                self.qp.f[jj * NU + a] = fj[a];
             }
         }
         let up = u_prev.component_div(&self.scaling.input);

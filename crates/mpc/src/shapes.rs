@@ -7,10 +7,10 @@
 //!
 //! | alias | plant | NX NU NY | N | N_u ≤ | NZ | NM | `Mpc` bytes | of which solver |
 //! |---|---|---|---|---|---|---|---|---|
-//! | [`GrubMpc`] | Grub (paper A), y = q | 4 2 1 | 20 | 20 | 41 | 78 | 106 128 | 63 584 |
-//! | [`AnkleMpc`] | one CARR muscle (paper B Eq 8), y = length | 2 1 1 | 10 | 10 | 11 | 29 | 12 832 | 8 112 |
-//! | [`JointMpc`] | one King Louie joint (Coupling-Torque MPC), y = q_i | 4 2 1 | 10 | 10 | 21 | 38 | 30 928 | 19 024 |
-//! | [`TinyBenchMpc`] | TinyMPC's benchmark size, y = x | 10 4 10 | 10 | 10 | 40 | 0 | 56 160 | 30 880 |
+//! | [`GrubMpc`] | Grub (paper A), y = q | 4 2 1 | 20 | 20 | 41 | 78 | 106 288 | 63 584 |
+//! | [`AnkleMpc`] | one CARR muscle (paper B Eq 8), y = length | 2 1 1 | 10 | 10 | 11 | 29 | 12 912 | 8 112 |
+//! | [`JointMpc`] | one King Louie joint (Coupling-Torque MPC), y = q_i | 4 2 1 | 10 | 10 | 21 | 38 | 31 008 | 19 024 |
+//! | [`TinyBenchMpc`] | TinyMPC's benchmark size, y = x | 10 4 10 | 10 | 10 | 40 | 0 | 56 960 | 30 880 |
 //!
 //! Byte counts are `core::mem::size_of` on 64-bit targets (checked by a test); the
 //! solver column is [`ActiveSet::MEMORY_BYTES`], whose formula also holds on 32-bit
@@ -36,13 +36,13 @@ pub type JointMpc = Mpc<4, 2, 1, 10, 21, 38>;
 pub type TinyBenchMpc = Mpc<10, 4, 10, 10, 40, 0>;
 
 /// `size_of::<GrubMpc>()` on 64-bit targets.
-pub const GRUB_MPC_BYTES: usize = 106_128;
+pub const GRUB_MPC_BYTES: usize = 106_288;
 /// `size_of::<AnkleMpc>()` on 64-bit targets.
-pub const ANKLE_MPC_BYTES: usize = 12_832;
+pub const ANKLE_MPC_BYTES: usize = 12_912;
 /// `size_of::<JointMpc>()` on 64-bit targets.
-pub const JOINT_MPC_BYTES: usize = 30_928;
+pub const JOINT_MPC_BYTES: usize = 31_008;
 /// `size_of::<TinyBenchMpc>()` on 64-bit targets.
-pub const TINY_BENCH_MPC_BYTES: usize = 56_160;
+pub const TINY_BENCH_MPC_BYTES: usize = 56_960;
 
 /// The embedded solver's share of each, from [`ActiveSet::MEMORY_BYTES`].
 pub const SOLVER_BYTES: [(&str, usize); 4] = [

@@ -282,8 +282,11 @@ impl<const N: usize> SerialChain<N> {
             }
         }
         let mut mm = SMatrix::<f64, N, N>::zeros();
+        // Every joint's axis in base coordinates, once.
+        let z: [Vector3<f64>; N] =
+            core::array::from_fn(|i| poses.rotation[i] * self.joints[i].axis);
         for j in 0..N {
-            let zj = poses.rotation[j] * self.joints[j].axis;
+            let zj = z[j];
             let oj = poses.origin[j];
             // Spatial force (about the base origin) the composite body j.. needs for a
             // unit acceleration of joint j alone: motion ω = zj, v(origin) = oj × zj.
@@ -291,7 +294,7 @@ impl<const N: usize> SerialChain<N> {
             let force = v0 * m[j] + zj.cross(&h[j]);
             let moment = ib[j] * zj + h[j].cross(&v0);
             for i in 0..=j {
-                let zi = poses.rotation[i] * self.joints[i].axis;
+                let zi = z[i];
                 let oi = poses.origin[i];
                 // Torque about axis i through oi: zi · (moment − oi × force).
                 let val = zi.dot(&(moment - oi.cross(&force)));
