@@ -116,10 +116,15 @@ fn register_font() -> Result<(), PlotError> {
     }
 }
 
+/// Largest magnitude an axis spans; values beyond it are drawn at it, so that the
+/// axes' arithmetic stays finite for any finite data.
+const AXIS_LIMIT: f64 = 1e150;
+
 /// The range of the series' finite values, widened a little (and made non-empty).
 fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in values.filter(|v| v.is_finite()) {
+        let v = v.clamp(-AXIS_LIMIT, AXIS_LIMIT);
         lo = lo.min(v);
         hi = hi.max(v);
     }
@@ -234,8 +239,11 @@ fn draw_panel<DB: DrawingBackend>(
             .split(|p| !(p.0.is_finite() && p.1.is_finite()))
             .filter(|run| !run.is_empty())
         {
-            let drawn =
-                chart.draw_series(LineSeries::new(run.iter().copied(), colour.stroke_width(2)))?;
+            // Inside the axes' range (a no-op but for values beyond `AXIS_LIMIT`).
+            let line = run
+                .iter()
+                .map(|p| (p.0.clamp(x_lo, x_hi), p.1.clamp(y_lo, y_hi)));
+            let drawn = chart.draw_series(LineSeries::new(line, colour.stroke_width(2)))?;
             if !named && !s.label.is_empty() {
                 drawn.label(s.label.as_str()).legend(move |(x, y)| {
                     PathElement::new([(x, y), (x + 18, y)], colour.stroke_width(2))
@@ -328,6 +336,31 @@ mod tests {
         let info = reader.next_frame(&mut buf).unwrap();
         assert_eq!((info.width as usize, info.height as usize), (w, h));
         assert_eq!(&buf[..info.buffer_size()], &rgb[..]);
+    }
+
+    #[test]
+    fn values_near_the_largest_double_are_drawn_at_the_axis_limit() {
+        let f = Figure {
+            title: String::new(),
+            columns: 1,
+            panels: vec![Panel {
+                title: String::new(),
+                x_label: String::new(),
+                y_label: String::new(),
+                series: vec![Series::new(
+                    "",
+                    1,
+                    vec![
+                        (0.0, -1e308),
+                        (1.0, 1e308),
+                        (f64::MAX, 0.0),
+                        (3.0, f64::NAN),
+                    ],
+                )],
+            }],
+        };
+        let (w, _, rgb) = f.render().unwrap();
+        assert!(pixels_of(w, &rgb, PALETTE[1]).len() > 100);
     }
 
     #[test]
