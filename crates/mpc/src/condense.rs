@@ -225,16 +225,23 @@ impl<
         Ok(())
     }
 
+    /// Decision block `jj`'s column of Γ: `Γ_{kk+1, jj}` for `kk = jj, …, horizon − 1`
+    /// (zero above): `G_{kk − jj}` for a free move, the running sum `Σ_{i ≤ kk − jj} G_i`
+    /// for the last, held move.
+    #[inline]
+    fn gamma_column(&self, jj: usize) -> &[SMatrix<f64, NY, NU>] {
+        let column = if jj + 1 == self.nc {
+            &self.markov_sum
+        } else {
+            &self.markov
+        };
+        &column[..self.horizon - jj]
+    }
+
     /// `Γ_{kk+1, jj}` (output at step `kk + 1`, decision block `jj`), `None` if zero.
     #[inline]
     fn gamma(&self, kk: usize, jj: usize) -> Option<&SMatrix<f64, NY, NU>> {
-        if kk < jj {
-            None
-        } else if jj + 1 == self.nc {
-            Some(&self.markov_sum[kk - jj])
-        } else {
-            Some(&self.markov[kk - jj])
-        }
+        kk.checked_sub(jj).map(|lag| &self.gamma_column(jj)[lag])
     }
 
     fn q_at(&self, kk: usize) -> &SMatrix<f64, NY, NY> {
@@ -296,13 +303,8 @@ impl<
             qg[p] = w * self.markov_sum[p];
         }
         for jj in 0..nc {
-            // Left factor Γ_{k+1, jj}: G_{p + ii − jj} for a free move, the running sum
-            // for the held move itself.
-            let left = if jj == ii {
-                &self.markov_sum[..nh - ii]
-            } else {
-                &self.markov[ii - jj..nh - jj]
-            };
+            // Left factor Γ_{k+1, jj} for k = ii, …, N − 1.
+            let left = &self.gamma_column(jj)[ii - jj..];
             let mut blk = SMatrix::<f64, NU, NU>::zeros();
             for (l, g) in left.iter().zip(&qg[..nh - ii]) {
                 blk += l.transpose() * g;
@@ -428,14 +430,8 @@ impl<
         }
         self.qp.f[..self.qp.n].fill(0.0);
         for jj in 0..nc {
-            // Γ_{kk+1, jj} = G_{kk − jj} for a free move, the running sum for the held one.
-            let gamma = if jj + 1 == nc {
-                &self.markov_sum[..nh - jj]
-            } else {
-                &self.markov[..nh - jj]
-            };
             let mut fj = SVector::<f64, NU>::zeros();
-            for (g, e) in gamma.iter().zip(&self.error[jj..nh]) {
+            for (g, e) in self.gamma_column(jj).iter().zip(&self.error[jj..nh]) {
                 fj += g.tr_mul(e);
             }
             for a in 0..NU {

@@ -38,6 +38,14 @@ impl Default for ActiveSetSettings {
 }
 
 impl ActiveSetSettings {
+    /// The default settings with an iteration budget of `max_iter`.
+    pub fn with_max_iter(max_iter: u32) -> Self {
+        ActiveSetSettings {
+            max_iter,
+            ..ActiveSetSettings::default()
+        }
+    }
+
     /// Checks every field's range.
     pub fn validate(&self) -> Result<(), MpcError> {
         if self.max_iter == 0 {

@@ -218,10 +218,7 @@ fn build_mpc(
         &limits,
         &Scaling::default(),
         &MpcSettings {
-            solver: ActiveSetSettings {
-                max_iter,
-                ..ActiveSetSettings::default()
-            },
+            solver: ActiveSetSettings::with_max_iter(max_iter),
             ..MpcSettings::default()
         },
     )?;

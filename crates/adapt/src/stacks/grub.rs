@@ -573,10 +573,7 @@ impl GrubProblem {
             scaling: Scaling::inputs(PA_PER_PSI),
             mpc: MpcSettings {
                 control_horizon: settings.control_horizon,
-                solver: ActiveSetSettings {
-                    max_iter: settings.max_iter,
-                    ..ActiveSetSettings::default()
-                },
+                solver: ActiveSetSettings::with_max_iter(settings.max_iter),
                 ..MpcSettings::default()
             },
         }

@@ -440,10 +440,7 @@ impl CtMpcStack {
         };
         let mpc_settings = MpcSettings {
             control_horizon: Some(settings.control_horizon),
-            solver: ActiveSetSettings {
-                max_iter: settings.max_iter,
-                ..ActiveSetSettings::default()
-            },
+            solver: ActiveSetSettings::with_max_iter(settings.max_iter),
             ..MpcSettings::default()
         };
         let form = model.paper_form(x0);
