@@ -6,7 +6,8 @@
 //! embedded, runs each under `qemu-system-arm -icount shift=0`, and checks:
 //! - the inputs the firmware computed equal the host's, bit for bit, at every tick;
 //! - the instruction clock is calibrated (a block of 40 000 `nop`s reads 40 000);
-//! - flash, static RAM and the stack's high-water mark stay under the budgets below;
+//! - flash (without the replay data and the clock's calibration block), static RAM and
+//!   the stack's high-water mark stay under the budgets below;
 //! - no allocator is linked, and the Cortex-M7 image does its doubles on the FPU while
 //!   the Cortex-M4F image (single-precision FPU) calls the soft-float routines.
 //!
@@ -331,7 +332,20 @@ struct Elf {
     flash: usize,
     /// Bytes of static RAM: `.data`, `.bss`, `.uninit`.
     ram: usize,
-    symbols: Vec<String>,
+    /// Symbol names and sizes (bytes).
+    symbols: Vec<(String, usize)>,
+}
+
+impl Elf {
+    /// The size of the function whose (mangled) name contains `part`; 0 if none.
+    fn symbol_size(&self, part: &str) -> usize {
+        self.symbols
+            .iter()
+            .filter(|(name, _)| name.contains(part))
+            .map(|(_, size)| *size)
+            .max()
+            .unwrap_or(0)
+    }
 }
 
 fn read_elf(path: &Path) -> Elf {
@@ -373,7 +387,11 @@ fn read_elf(path: &Path) -> Elf {
             for s in (offset..offset + size).step_by(16) {
                 let name = strtab + u32_at(s);
                 let end = b[name..].iter().position(|&c| c == 0).expect("a C string");
-                symbols.push(String::from_utf8_lossy(&b[name..name + end]).into_owned());
+                // Elf32_Sym: name, value, size, info, other, section index.
+                symbols.push((
+                    String::from_utf8_lossy(&b[name..name + end]).into_owned(),
+                    u32_at(s + 8),
+                ));
             }
         }
     }
@@ -421,7 +439,7 @@ fn check_image(
         "__rust_no_alloc_shim_is_unstable",
     ] {
         assert!(
-            !elf.symbols.iter().any(|s| s.contains(forbidden)),
+            !elf.symbols.iter().any(|(s, _)| s.contains(forbidden)),
             "{}: an allocator is linked ({forbidden})",
             case.bin
         );
@@ -430,8 +448,16 @@ fn check_image(
     // either FPU, for the library's float-to-integer conversions).
     let soft_float = ["__aeabi_dadd", "__aeabi_dmul", "__aeabi_ddiv"]
         .iter()
-        .any(|f| elf.symbols.iter().any(|s| s == f));
-    let flash = elf.flash - host.data.len();
+        .any(|f| elf.symbols.iter().any(|(s, _)| s == f));
+    // The controller's flash: the image less what only the test needs, the replay
+    // data and the clock's calibration block (40 000 two-byte `nop`s).
+    let calibration = elf.symbol_size("softctl_firmware4nops");
+    assert!(
+        calibration >= 80_000,
+        "{}: the calibration block is {calibration} B",
+        case.bin
+    );
+    let flash = elf.flash - host.data.len() - calibration;
     if let Some(b) = budget {
         assert!(
             !soft_float,
@@ -502,9 +528,10 @@ fn the_firmware_replays_each_shipped_controller_bit_for_bit_within_its_budgets()
             bin: "grub",
             scenario: "grub/table1_mrac_mpc",
             ticks: 1000,
-            // Measured first: 182.5 KiB, 103.9 KiB, 0.5 KiB.
+            // Measured first: 182.5 KiB, 103.9 KiB, 0.5 KiB; flash without the
+            // calibration block (counted until then): 113.3 KiB.
             budget: Budget {
-                flash: 200 * 1024,
+                flash: 125 * 1024,
                 ram: 112 * 1024,
                 stack: 1024,
             },
@@ -513,9 +540,10 @@ fn the_firmware_replays_each_shipped_controller_bit_for_bit_within_its_budgets()
             bin: "king_louie",
             scenario: "king_louie/steps_nominal_3lb",
             ticks: 1500,
-            // Measured first: 209.1 KiB, 84.1 KiB, 24.3 KiB.
+            // Measured first: 209.1 KiB, 84.1 KiB, 24.3 KiB; flash without the
+            // calibration block: 133.9 KiB.
             budget: Budget {
-                flash: 230 * 1024,
+                flash: 148 * 1024,
                 ram: 92 * 1024,
                 stack: 28 * 1024,
             },
@@ -524,9 +552,10 @@ fn the_firmware_replays_each_shipped_controller_bit_for_bit_within_its_budgets()
             bin: "carr",
             scenario: "carr/x_axis_mpc_single",
             ticks: 1000,
-            // Measured first: 191.8 KiB, 49.0 KiB, 2.0 KiB.
+            // Measured first: 191.8 KiB, 49.0 KiB, 2.0 KiB; flash without the
+            // calibration block: 114.8 KiB.
             budget: Budget {
-                flash: 210 * 1024,
+                flash: 127 * 1024,
                 ram: 54 * 1024,
                 stack: 3 * 1024,
             },
