@@ -12,7 +12,10 @@
 //! sampled command held between samples, so ZOH is exact for it, costs one 2 × 2
 //! matrix exponential per candidate (negligible against thousands of samples) and then
 //! six multiply–adds per sample. RK4 would be approximate for the same data and cost
-//! four model evaluations per sample.
+//! four model evaluations per sample. The fitness simulates every muscle of a
+//! recording, and two particles, side by side (independent recursions interleaved,
+//! each with its own operations in its own order, so the values are the same to the
+//! bit as one at a time).
 //!
 //! Sample `k` is at `t_k = k·dt`; `voltage[k]` is held over `[t_k, t_{k+1})`. The
 //! simulation starts from the recorded initial state `x₀ = [length[0], v₀]`, where the
@@ -134,6 +137,50 @@ impl Discrete2 {
         }
         libm::sqrt(sum / n as f64)
     }
+
+    /// `Σ_m rmse(muscle m)` for each of `K` models, to the bit what summing
+    /// [`Self::rmse`] in muscle order gives. Recordings of one length run side by side,
+    /// one sample of every model and muscle per step: each recursion is a chain of
+    /// dependent multiply–adds, and `K · M` independent chains keep the floating-point
+    /// units busy where one waits on each result (each chain's own operations and
+    /// their order are unchanged).
+    fn rmse_sums<const K: usize, const M: usize>(
+        models: &[Discrete2; K],
+        muscles: &[MuscleRecord; M],
+    ) -> [f64; K] {
+        let n = muscles[0].length.len().min(muscles[0].voltage.len());
+        let same = muscles
+            .iter()
+            .all(|m| m.length.len().min(m.voltage.len()) == n);
+        if n == 0 || !same {
+            return core::array::from_fn(|p| muscles.iter().map(|m| models[p].rmse(m)).sum());
+        }
+        let length: [&[f64]; M] = core::array::from_fn(|i| &muscles[i].length[..n]);
+        let voltage: [&[f64]; M] = core::array::from_fn(|i| &muscles[i].voltage[..n]);
+        let mut x = [[0.0; M]; K];
+        let mut v = [[0.0; M]; K];
+        for p in 0..K {
+            for i in 0..M {
+                x[p][i] = length[i][0];
+                v[p][i] = muscles[i].initial_velocity;
+            }
+        }
+        let mut sum = [[0.0; M]; K];
+        for k in 0..n {
+            let y: [f64; M] = core::array::from_fn(|i| length[i][k]);
+            let u: [f64; M] = core::array::from_fn(|i| voltage[i][k]);
+            for (p, d) in models.iter().enumerate() {
+                for i in 0..M {
+                    let e = x[p][i] - y[i];
+                    sum[p][i] += e * e;
+                    let xn = d.a[0][0] * x[p][i] + d.a[0][1] * v[p][i] + d.b[0] * u[i];
+                    v[p][i] = d.a[1][0] * x[p][i] + d.a[1][1] * v[p][i] + d.b[1] * u[i];
+                    x[p][i] = xn;
+                }
+            }
+        }
+        core::array::from_fn(|p| sum[p].iter().map(|s| libm::sqrt(s / n as f64)).sum())
+    }
 }
 
 /// RMSE between `model`'s simulated length and one muscle's recording (see the module
@@ -146,7 +193,34 @@ pub fn rmse(model: &PamLinear, dt: f64, record: &MuscleRecord) -> f64 {
 /// `[P₁, P₂, P₃]`. Allocation-free; one matrix exponential per call.
 pub fn fitness<const M: usize>(params: &[f64; 3], recording: &Recording<M>) -> f64 {
     let d = Discrete2::new(&PamLinear::from_array(*params), recording.dt);
-    recording.muscles.iter().map(|m| d.rmse(m)).sum()
+    Discrete2::rmse_sums(&[d], &recording.muscles)[0]
+}
+
+/// [`fitness`] of each particle in `params` into `out` (the same values to the bit),
+/// two particles at a time side by side when the recording has fewer than four
+/// muscles (so that at least four recursions run together).
+fn fitness_chunk<const M: usize>(params: &[[f64; 3]], recording: &Recording<M>, out: &mut [f64]) {
+    let model = |p: &[f64; 3]| Discrete2::new(&PamLinear::from_array(*p), recording.dt);
+    match params {
+        [p, q] => {
+            let f = Discrete2::rmse_sums(&[model(p), model(q)], &recording.muscles);
+            out.copy_from_slice(&f);
+        }
+        _ => {
+            for (p, f) in params.iter().zip(out) {
+                *f = Discrete2::rmse_sums(&[model(p)], &recording.muscles)[0];
+            }
+        }
+    }
+}
+
+/// Particles per fitness call for a recording of `M` muscles (see [`fitness_chunk`]).
+const fn chunk_for(muscles: usize) -> usize {
+    if muscles < 8 {
+        2
+    } else {
+        1
+    }
 }
 
 /// Simulates Eq 8 under a held voltage sequence into `length_out` (ZOH, exact), from
@@ -318,10 +392,11 @@ pub fn identify_single<const N: usize, const M: usize>(
 ) -> Result<ModelFit, AdaptError> {
     recording.validate()?;
     settings.validate()?;
-    let r = Swarm::<N, 3>::run(settings.pso, settings.bounds, |p: &[f64; 3]| {
-        fitness(p, recording)
-    })?;
-    Ok(ModelFit::from(r))
+    let mut swarm = Swarm::<N, 3>::new(settings.pso, settings.bounds)?;
+    while !swarm.is_done() {
+        swarm.step_chunks(chunk_for(M), |xs, out| fitness_chunk(xs, recording, out));
+    }
+    Ok(ModelFit::from(swarm.best()))
 }
 
 /// Dual-model setup: the upper and lower pairs each fitted by their own swarm, the two
@@ -332,7 +407,7 @@ pub fn identify_dual<const N: usize>(
     settings: &IdentifySettings,
 ) -> Result<DualFit, AdaptError> {
     run_dual::<N>(upper, lower, settings, |swarm, recording| {
-        swarm.step(|p: &[f64; 3]| fitness(p, recording));
+        swarm.step_chunks(chunk_for(2), |xs, out| fitness_chunk(xs, recording, out));
     })
 }
 
@@ -370,10 +445,11 @@ pub fn identify_single_parallel<const N: usize, const M: usize>(
 ) -> Result<ModelFit, AdaptError> {
     recording.validate()?;
     settings.validate()?;
-    let r = Swarm::<N, 3>::run_parallel(settings.pso, settings.bounds, |p: &[f64; 3]| {
-        fitness(p, recording)
-    })?;
-    Ok(ModelFit::from(r))
+    let mut swarm = Swarm::<N, 3>::new(settings.pso, settings.bounds)?;
+    while !swarm.is_done() {
+        swarm.step_chunks_parallel(chunk_for(M), |xs, out| fitness_chunk(xs, recording, out));
+    }
+    Ok(ModelFit::from(swarm.best()))
 }
 
 /// [`identify_dual`] with each swarm's fitness evaluated in parallel; the same result.
@@ -384,7 +460,7 @@ pub fn identify_dual_parallel<const N: usize>(
     settings: &IdentifySettings,
 ) -> Result<DualFit, AdaptError> {
     run_dual::<N>(upper, lower, settings, |swarm, recording| {
-        swarm.step_parallel(|p: &[f64; 3]| fitness(p, recording));
+        swarm.step_chunks_parallel(chunk_for(2), |xs, out| fitness_chunk(xs, recording, out));
     })
 }
 
@@ -621,6 +697,39 @@ mod tests {
     }
 
     #[cfg(feature = "parallel")]
+    #[test]
+    fn side_by_side_fitness_equals_each_muscle_alone_to_the_bit() {
+        let data = dual_model();
+        let rec = data.recording();
+        let models = [[40.0, 9.0, 0.8], [55.0, 4.0, 1.1], [20.0, 12.0, 0.5]];
+        for p in &models {
+            let d = Discrete2::new(&PamLinear::from_array(*p), rec.dt);
+            let alone: f64 = rec.muscles.iter().map(|m| d.rmse(m)).sum();
+            assert_eq!(fitness(p, &rec).to_bits(), alone.to_bits());
+            let pair = Discrete2::rmse_sums(&[d, d], &data.upper().muscles);
+            let alone: f64 = data.upper().muscles.iter().map(|m| d.rmse(m)).sum();
+            assert_eq!(pair.map(f64::to_bits), [alone.to_bits(); 2]);
+        }
+        let mut out = [0.0; 3];
+        fitness_chunk(&models, &data.lower(), &mut out);
+        for (p, f) in models.iter().zip(out) {
+            assert_eq!(f.to_bits(), fitness(p, &data.lower()).to_bits());
+        }
+        fitness_chunk(&models[..2], &data.lower(), &mut out[..2]);
+        for (p, f) in models[..2].iter().zip(out) {
+            assert_eq!(f.to_bits(), fitness(p, &data.lower()).to_bits());
+        }
+        // Muscles of different lengths fall back to one at a time.
+        let short = MuscleRecord::new(&data.length[0][..100], &data.voltage[0][..100]);
+        let mixed = Recording {
+            dt: rec.dt,
+            muscles: [short, rec.muscles[1]],
+        };
+        let d = Discrete2::new(&PamLinear::from_array(models[0]), rec.dt);
+        let alone = d.rmse(&short) + d.rmse(&rec.muscles[1]);
+        assert_eq!(fitness(&models[0], &mixed).to_bits(), alone.to_bits());
+    }
+
     #[test]
     fn parallel_identification_is_bit_identical() {
         let data = dual_model();

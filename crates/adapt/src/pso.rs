@@ -353,6 +353,47 @@ impl<const N: usize, const D: usize> Swarm<N, D> {
         self.best()
     }
 
+    /// [`Swarm::step`] with the fitness evaluated `chunk` particles at a time:
+    /// `fitness(xs, out)` fills `out[j]` with the fitness of `xs[j]` (`xs.len() ≤
+    /// chunk`, shorter only for the last chunk), so that an evaluator can run several
+    /// particles' work side by side. Bit-identical to [`Swarm::step`] when each
+    /// `out[j]` is what the one-particle fitness gives for `xs[j]`.
+    pub fn step_chunks<F: FnMut(&[[f64; D]], &mut [f64])>(
+        &mut self,
+        chunk: usize,
+        mut fitness: F,
+    ) -> PsoResult<D> {
+        self.prepare();
+        let n = self.n;
+        for (xs, out) in self.x[..n]
+            .chunks(chunk.max(1))
+            .zip(self.fit[..n].chunks_mut(chunk.max(1)))
+        {
+            fitness(xs, out);
+        }
+        self.update_bests();
+        self.best()
+    }
+
+    /// [`Swarm::step_chunks`] with the chunks evaluated in parallel (rayon); the same
+    /// result.
+    #[cfg(feature = "parallel")]
+    pub fn step_chunks_parallel<F: Fn(&[[f64; D]], &mut [f64]) + Sync>(
+        &mut self,
+        chunk: usize,
+        fitness: F,
+    ) -> PsoResult<D> {
+        use rayon::prelude::*;
+        self.prepare();
+        let n = self.n;
+        self.x[..n]
+            .par_chunks(chunk.max(1))
+            .zip(self.fit[..n].par_chunks_mut(chunk.max(1)))
+            .for_each(|(xs, out)| fitness(xs, out));
+        self.update_bests();
+        self.best()
+    }
+
     /// Driver: a new swarm stepped until done.
     pub fn run<F: FnMut(&[f64; D]) -> f64>(
         settings: PsoSettings,
@@ -579,9 +620,21 @@ mod tests {
             let b = Bounds::uniform(-5.12, 5.12);
             let mut a = Swarm::<50, 6>::new(s, b).unwrap();
             let mut p = a.clone();
+            let (mut c, mut cp) = (a.clone(), a.clone());
+            // Chunks of 3 (50 = 16 · 3 + 2: the last chunk is shorter).
+            let chunked = |xs: &[[f64; 6]], out: &mut [f64]| {
+                assert!(xs.len() <= 3 && xs.len() == out.len());
+                for (x, f) in xs.iter().zip(out) {
+                    *f = rastrigin(x);
+                }
+            };
             while !a.is_done() {
                 a.step(rastrigin);
                 p.step_parallel(rastrigin);
+                c.step_chunks(3, chunked);
+                cp.step_chunks_parallel(3, chunked);
+                assert_eq!(c.fitness(), a.fitness());
+                assert_eq!(cp.fitness(), a.fitness());
                 assert_eq!(
                     a.positions()
                         .iter()
