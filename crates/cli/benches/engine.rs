@@ -179,17 +179,31 @@ fn main() {
         goals: &kl_goals,
         hold: 10.0,
     };
-    for (name, gain, mrac) in [
+    for (name, gain, mrac, recondense_tolerance) in [
         (
             "King Louie CT-MPC, paper nominal (3 joints, N = 150, N_u = 10)",
             0.0,
             None,
+            0.0,
         ),
-        ("King Louie CT-MPC + offset-free estimate", 0.3, None),
+        ("King Louie CT-MPC + offset-free estimate", 0.3, None, 0.0),
+        (
+            "King Louie CT-MPC + offset-free estimate, re-condensing at 5e-4",
+            0.3,
+            None,
+            5e-4,
+        ),
         (
             "King Louie MRAC/MPC, Eq 7",
             0.0,
             Some(OmegaPath::PredictionModel),
+            0.0,
+        ),
+        (
+            "King Louie MRAC/MPC, Eq 7, re-condensing at 5e-4",
+            0.0,
+            Some(OmegaPath::PredictionModel),
+            5e-4,
         ),
     ] {
         let mut arm = softctl_plant::king_louie::KingLouie::default();
@@ -213,6 +227,7 @@ fn main() {
                         softctl_adapt::stacks::king_louie::ADAPTATION_TIME_S,
                     )
                 }),
+                recondense_tolerance,
                 ..Default::default()
             },
             &x,
@@ -295,13 +310,24 @@ fn main() {
     );
     println!("|---|---|---|---|---|---|");
     let dir = std::env::temp_dir().join(format!("softctl-bench-{}", std::process::id()));
-    for name in [
-        "grub/default",
-        "king_louie/pick_place_nominal",
-        "king_louie/pick_place_paper_nominal",
-        "carr/x_axis_mpc_single",
+    let recondense: softctl_cli::scenario::Override =
+        "controller.mpc.recondense_tolerance=5e-4".parse().unwrap();
+    for (name, overrides) in [
+        ("grub/default", &[][..]),
+        ("king_louie/pick_place_nominal", &[][..]),
+        (
+            "king_louie/pick_place_nominal",
+            core::slice::from_ref(&recondense),
+        ),
+        ("king_louie/pick_place_paper_nominal", &[][..]),
+        ("carr/x_axis_mpc_single", &[][..]),
     ] {
-        let file = ScenarioFile::load(name, &[]).unwrap();
+        let file = ScenarioFile::load(name, overrides).unwrap();
+        let label = if overrides.is_empty() {
+            name.to_string()
+        } else {
+            format!("{name}, re-condensing at 5e-4")
+        };
         let logged = RunOptions {
             out_dir: Some(dir.clone()),
             no_log: false,
@@ -331,7 +357,7 @@ fn main() {
         };
         let (on, off) = (median(on), median(off));
         println!(
-            "| {name} | {simulated:.0} s | {on:.3} s | {off:.3} s | {:.0} % | {:.0} |",
+            "| {label} | {simulated:.0} s | {on:.3} s | {off:.3} s | {:.0} % | {:.0} |",
             100.0 * (on / off - 1.0),
             simulated / on
         );

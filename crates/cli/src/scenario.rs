@@ -348,6 +348,10 @@ pub struct MpcSection {
     /// The solver's budget of working-set changes per step (default 500).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_iter: Option<u32>,
+    /// King Louie: re-condense a joint only when its discrete model moved by more than
+    /// this, relative (default 0: every tick).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recondense_tolerance: Option<f64>,
 }
 
 /// An adaptation gain: one for every parameter, one per parameter (every link alike),

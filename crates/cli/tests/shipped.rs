@@ -153,6 +153,31 @@ fn an_iteration_budget_caps_every_solve_and_still_applies_a_feasible_input() {
 }
 
 #[test]
+fn re_condensing_only_moved_models_keeps_king_louie_within_five_percent() {
+    // The 3 lb steps (50 s, the offset-free estimate): at the documented tolerance most
+    // joint ticks keep their condensed model, and every link's q_goal and RMS errors
+    // stay within 5 % of re-condensing every tick (the README's claim, 1.8 % measured).
+    let name = "king_louie/steps_nominal_3lb.toml";
+    let exact = run(&load(name, &[]), &SILENT).unwrap();
+    let lazy = run(
+        &load(name, &["controller.mpc.recondense_tolerance=5e-4"]),
+        &SILENT,
+    )
+    .unwrap();
+    for link in ["link2", "link3", "link4"] {
+        for metric in ["goal_error_rad", "rms_error_rad"] {
+            let key = format!("{link}.{metric}");
+            let (a, b) = (
+                exact.metrics.get(&key).unwrap(),
+                lazy.metrics.get(&key).unwrap(),
+            );
+            assert!((b - a).abs() <= 0.05 * a, "{key}: {a} → {b}");
+            assert_ne!(a, b, "{key}: the tolerance changed nothing");
+        }
+    }
+}
+
+#[test]
 fn the_rls_inertia_is_within_five_percent_0_4_s_after_the_first_step_over_five_seeds() {
     // From a tenfold-low guess (0.01 kg·m²), 100 Hz sensors under the 20 Hz MPC, the
     // truth 0.0999 kg·m² (paper A: ±5 % within 0.4 s of the first step).

@@ -21,6 +21,17 @@
 //! Because `A(x)` changes with the state (the mass matrix and Coriolis terms), every
 //! step re-discretises and re-condenses each joint's problem in place (no allocation)
 //! and warm-starts its solver from the previous working set.
+//!
+//! # Re-condensing only when the model moved (optional)
+//! Re-condensing (the Markov parameters, `H` and the solver's factor over the whole
+//! horizon) is most of a step's work, and while the arm holds a pose each joint's
+//! discrete model hardly moves from one tick to the next. With a tolerance `ε > 0`
+//! ([`CouplingTorqueMpc::set_recondense_tolerance`]) a joint keeps the `A_d`, `B_d` it
+//! was last condensed with while the new ones differ from them by at most `ε` times
+//! their largest entry (`max |ΔA_d| ≤ ε max |A_d|`, the same for `B_d`); its drift
+//! `d_i`, offset, state and setpoints are still this step's, so only the prediction's
+//! linear part is up to `ε` stale. `ε = 0` (the default) re-condenses every step, as
+//! Eq 6 reads.
 
 use crate::error::{MpcError, SolveInfo, SolveStatus};
 use crate::mpc::{Mpc, Preview};
@@ -99,6 +110,12 @@ pub struct CouplingTorqueMpc<const NJ: usize, const N: usize, const NZ: usize, c
     joints: [usize; NJ],
     dt: f64,
     mpcs: [Mpc<4, 2, 1, N, NZ, NM>; NJ],
+    /// Relative change of a joint's `A_d`, `B_d` that re-condenses it (0: always).
+    recondense_tolerance: f64,
+    /// Each joint's `A_d`, `B_d` as last condensed.
+    condensed: [(SMatrix<f64, 4, 4>, SMatrix<f64, 4, 2>); NJ],
+    /// Re-condensings so far, all joints.
+    recondensed: u64,
 }
 
 impl<const NJ: usize, const N: usize, const NZ: usize, const NM: usize>
@@ -126,11 +143,10 @@ impl<const NJ: usize, const N: usize, const NZ: usize, const NM: usize>
             }
         }
         let mut err = None;
+        let discrete: [DiscreteAffine<4, 2>; NJ] =
+            core::array::from_fn(|k| Self::joint_discrete(arm, x, joints[k], dt));
         let mpcs: [Option<Mpc<4, 2, 1, N, NZ, NM>>; NJ] = core::array::from_fn(|k| {
-            let model = LinearModel::from_discrete(
-                &Self::joint_discrete(arm, x, joints[k], dt),
-                joint_output(),
-            );
+            let model = LinearModel::from_discrete(&discrete[k], joint_output());
             match Mpc::new(&model, &weights[k], &limits[k], scaling, settings) {
                 Ok(m) => Some(m),
                 Err(e) => {
@@ -146,7 +162,46 @@ impl<const NJ: usize, const N: usize, const NZ: usize, const NM: usize>
             joints,
             dt,
             mpcs: mpcs.map(|m| m.expect("checked")),
+            recondense_tolerance: 0.0,
+            condensed: discrete.map(|d| (d.a, d.b)),
+            recondensed: 0,
         })
+    }
+
+    /// Re-condenses a joint only when its discrete model moved by more than
+    /// `tolerance` relative to the one it was last condensed with (see the module
+    /// docs); 0 re-condenses every step. Finite and ≥ 0.
+    pub fn set_recondense_tolerance(&mut self, tolerance: f64) -> Result<(), MpcError> {
+        if !(tolerance.is_finite() && tolerance >= 0.0) {
+            return Err(MpcError::InvalidSetting(
+                "recondense tolerance must be finite and >= 0",
+            ));
+        }
+        self.recondense_tolerance = tolerance;
+        Ok(())
+    }
+
+    /// The tolerance of [`Self::set_recondense_tolerance`].
+    pub fn recondense_tolerance(&self) -> f64 {
+        self.recondense_tolerance
+    }
+
+    /// Joint re-condensings by [`Self::step`] / [`Self::step_discrete`] so far (one per
+    /// joint and step with the tolerance 0, unless a model failed to condense).
+    pub fn recondensed(&self) -> u64 {
+        self.recondensed
+    }
+
+    /// `true` if joint `k`'s new model `d` is within the tolerance of the one it was
+    /// last condensed with (never with the tolerance 0, nor for a non-finite model,
+    /// which then reaches `set_model` and is reported).
+    fn model_held(&self, k: usize, d: &DiscreteAffine<4, 2>) -> bool {
+        let tol = self.recondense_tolerance;
+        if tol == 0.0 || !(d.a.iter().chain(d.b.iter()).all(|v| v.is_finite())) {
+            return false;
+        }
+        let (a, b) = &self.condensed[k];
+        (a - d.a).amax() <= tol * a.amax() && (b - d.b).amax() <= tol * b.amax()
     }
 
     /// Joint `joint`'s exact zero-order hold at sample `dt` from the arm model `arm` at
@@ -204,11 +259,21 @@ impl<const NJ: usize, const N: usize, const NZ: usize, const NM: usize>
             let j = self.joints[k];
             let model = LinearModel::from_discrete(&models[k], joint_output());
             let d = models[k].d;
-            let mpc = &mut self.mpcs[k];
             let ui = joint_inputs(j);
             let xi = SVector::<f64, 4>::from_fn(|r, _| x[joint_states(j)[r]]);
             let up = SVector::<f64, 2>::new(u_prev[ui[0]], u_prev[ui[1]]);
-            let r = match mpc.set_model(&model) {
+            let condensed = if self.model_held(k, &models[k]) {
+                Ok(())
+            } else {
+                let r = self.mpcs[k].set_model(&model);
+                if r.is_ok() {
+                    self.recondensed += 1;
+                    self.condensed[k] = (models[k].a, models[k].b);
+                }
+                r
+            };
+            let mpc = &mut self.mpcs[k];
+            let r = match condensed {
                 Ok(()) => mpc.step(&xi, &up, setpoints[k], Preview::Held(d + offsets[k])),
                 Err(e) => crate::mpc::StepResult {
                     u: *mpc.last_safe_input(),
@@ -385,5 +450,85 @@ pub(crate) mod tests {
             x = softctl_plant::simulate_hold(&arm, 0.0, &x, &u, dt, 50);
             assert!(x.iter().all(|v| v.is_finite()));
         }
+    }
+
+    /// With a tolerance no model change reaches, every step uses the model of
+    /// construction: each joint's step equals a plain [`Mpc`] condensed once at the
+    /// start and given this step's drift. With the tolerance 0 every step re-condenses;
+    /// in between some steps do, and the inputs stay near the exact ones.
+    #[test]
+    fn held_models_are_the_ones_last_condensed() {
+        let arm = KingLouie::default();
+        let dt = 0.01;
+        let x0 = arm_state([0.0; 4], [0.0; 4], 30_000.0);
+        let u0 = SVector::<f64, 8>::from_fn(|i, _| 25_000.0 + 1_000.0 * i as f64);
+        let (w, l, sc) = (
+            [joint_weights(); 3],
+            [joint_limits(); 3],
+            Scaling::inputs(1000.0),
+        );
+        let settings = MpcSettings::default();
+        let form0 = arm.paper_form(&x0);
+        let build = || {
+            CouplingTorqueMpc::<3, 10, 21, 38>::new(
+                [1, 2, 3],
+                dt,
+                &form0,
+                &x0,
+                &w,
+                &l,
+                &sc,
+                &settings,
+            )
+            .unwrap()
+        };
+        let (mut exact, mut loose, mut frozen) = (build(), build(), build());
+        assert!(loose.set_recondense_tolerance(-1.0).is_err());
+        assert!(loose.set_recondense_tolerance(f64::NAN).is_err());
+        loose.set_recondense_tolerance(1e-3).unwrap();
+        frozen.set_recondense_tolerance(1e9).unwrap();
+        let mut plain: [Mpc<4, 2, 1, 10, 21, 38>; 3] = core::array::from_fn(|k| {
+            let dis = CouplingTorqueMpc::<3, 10, 21, 38>::joint_discrete(&form0, &x0, k + 1, dt);
+            let model = LinearModel::from_discrete(&dis, joint_output());
+            Mpc::new(&model, &w[k], &l[k], &sc, &settings).unwrap()
+        });
+        let (mut x, mut u) = (x0, u0);
+        let mut largest_gap: f64 = 0.0;
+        let steps = 150;
+        for t in 0..steps {
+            let form = arm.paper_form(&x);
+            let target = if t < 50 { 0.0 } else { 0.3 };
+            let sp = [Preview::Held(Vector1::new(target)); 3];
+            let offsets = [SVector::<f64, 4>::zeros(); 3];
+            let e = exact.step(&form, &x, &u, &sp, &offsets);
+            let o = loose.step(&form, &x, &u, &sp, &offsets);
+            let f = frozen.step(&form, &x, &u, &sp, &offsets);
+            for (k, j) in [1usize, 2, 3].into_iter().enumerate() {
+                let dis = CouplingTorqueMpc::<3, 10, 21, 38>::joint_discrete(&form, &x, j, dt);
+                let s = joint_states(j);
+                let xi = SVector::<f64, 4>::from_fn(|r, _| x[s[r]]);
+                let ui = joint_inputs(j);
+                let up = SVector::<f64, 2>::new(u[ui[0]], u[ui[1]]);
+                let r = plain[k].step(&xi, &up, sp[k], Preview::Held(dis.d));
+                assert_eq!(
+                    (r.u[0], r.u[1]),
+                    (f.u[ui[0]], f.u[ui[1]]),
+                    "t {t} joint {j}"
+                );
+                for a in 0..2 {
+                    largest_gap = largest_gap.max((o.u[ui[a]] - e.u[ui[a]]).abs());
+                }
+            }
+            u = e.u;
+            x = softctl_plant::simulate_hold(&arm, 0.0, &x, &u, dt, 10);
+        }
+        assert_eq!(exact.recondensed(), 3 * steps as u64);
+        assert_eq!(frozen.recondensed(), 0);
+        let some = loose.recondensed();
+        assert!(some > 0 && some < 3 * steps as u64, "{some}");
+        assert!(
+            largest_gap > 0.0 && largest_gap < 0.02 * P_MAX,
+            "{largest_gap}"
+        );
     }
 }

@@ -187,6 +187,10 @@ pub struct CtMpcSettings {
     /// joint reports `IterationLimit` and applies its last iterate clipped to the box
     /// and rate window (see `softctl_mpc::ActiveSetSettings::max_iter`).
     pub max_iter: u32,
+    /// Re-condense a joint's MPC only when its discrete model moved by more than this,
+    /// relative (`softctl_mpc::CouplingTorqueMpc::set_recondense_tolerance`); 0, the
+    /// default, every tick (Eq 6 as printed).
+    pub recondense_tolerance: f64,
 }
 
 impl Default for CtMpcSettings {
@@ -207,6 +211,7 @@ impl Default for CtMpcSettings {
             theta0: Theta::zeros(),
             regressor: RegressorForm::Gravity,
             max_iter: ActiveSetSettings::default().max_iter,
+            recondense_tolerance: 0.0,
         }
     }
 }
@@ -444,7 +449,7 @@ impl CtMpcStack {
             ..MpcSettings::default()
         };
         let form = model.paper_form(x0);
-        let mpc = ArmCtMpc::new(
+        let mut mpc = ArmCtMpc::new(
             LINKS,
             h,
             &form,
@@ -454,6 +459,7 @@ impl CtMpcStack {
             &Scaling::inputs(PA_PER_PSI),
             &mpc_settings,
         )?;
+        mpc.set_recondense_tolerance(settings.recondense_tolerance)?;
         let mrac = match &settings.mrac {
             Some(m) => Some(ArmMrac::with_theta(
                 MracSettings { dt: h, ..*m },

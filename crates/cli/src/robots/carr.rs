@@ -404,6 +404,10 @@ pub fn prepare(file: &ScenarioFile) -> Result<Prepared, RunError> {
                     (m.soft_linear.is_some(), "controller.mpc.soft_linear"),
                     (m.soft_quadratic.is_some(), "controller.mpc.soft_quadratic"),
                     (m.split.is_some(), "controller.mpc.split"),
+                    (
+                        m.recondense_tolerance.is_some(),
+                        "controller.mpc.recondense_tolerance",
+                    ),
                 ] {
                     unused(present, key, "by the CARR's MPC (q, r)")?;
                 }

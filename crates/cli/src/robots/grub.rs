@@ -248,6 +248,11 @@ fn mpc_settings(
                 "by the Grub (use r_per_psi2)",
             )?;
             unused(m.split.is_some(), "controller.mpc.split", "by the Grub")?;
+            unused(
+                m.recondense_tolerance.is_some(),
+                "controller.mpc.recondense_tolerance",
+                "by the Grub (its model is condensed once)",
+            )?;
             pressure_weights(
                 m,
                 PressureWeights {

@@ -207,6 +207,9 @@ fn settings(
                 s.control_horizon = n;
             }
             s.max_iter = super::max_iter(m, s.max_iter)?;
+            if let Some(t) = m.recondense_tolerance {
+                s.recondense_tolerance = non_negative("controller.mpc.recondense_tolerance", t)?;
+            }
             unused(
                 m.r.is_some(),
                 "controller.mpc.r",

@@ -371,6 +371,11 @@ pub const UPPER_LIMITS: &[(&str, f64, &str)] = &[
     ("controller.mpc.du_max_psi", 1e3, "psi per tick"),
     ("controller.mpc.soft_linear", 1e12, "(a weight)"),
     ("controller.mpc.soft_quadratic", 1e12, "(a weight)"),
+    (
+        "controller.mpc.recondense_tolerance",
+        1.0,
+        "(a relative change of the model; 1 would hold it for ever)",
+    ),
     ("controller.mrac.alpha_per_s", 1e3, "1/s"),
     ("controller.mrac.gamma", 1e6, "(an adaptation gain)"),
     ("controller.mrac.sigma", 1e6, "(a leakage gain)"),
