@@ -112,8 +112,9 @@ pub struct CouplingTorqueMpc<const NJ: usize, const N: usize, const NZ: usize, c
     mpcs: [Mpc<4, 2, 1, N, NZ, NM>; NJ],
     /// Relative change of a joint's `A_d`, `B_d` that re-condenses it (0: always).
     recondense_tolerance: f64,
-    /// Each joint's `A_d`, `B_d` as last condensed.
-    condensed: [(SMatrix<f64, 4, 4>, SMatrix<f64, 4, 2>); NJ],
+    /// Each joint's `A_d`, `B_d` as last condensed (`None` after a failed condensing,
+    /// so that the next step condenses again).
+    condensed: [Option<(SMatrix<f64, 4, 4>, SMatrix<f64, 4, 2>)>; NJ],
     /// Re-condensings so far, all joints.
     recondensed: u64,
 }
@@ -163,7 +164,7 @@ impl<const NJ: usize, const N: usize, const NZ: usize, const NM: usize>
             dt,
             mpcs: mpcs.map(|m| m.expect("checked")),
             recondense_tolerance: 0.0,
-            condensed: discrete.map(|d| (d.a, d.b)),
+            condensed: discrete.map(|d| Some((d.a, d.b))),
             recondensed: 0,
         })
     }
@@ -200,8 +201,12 @@ impl<const NJ: usize, const N: usize, const NZ: usize, const NM: usize>
         if tol == 0.0 || !(d.a.iter().chain(d.b.iter()).all(|v| v.is_finite())) {
             return false;
         }
-        let (a, b) = &self.condensed[k];
-        (a - d.a).amax() <= tol * a.amax() && (b - d.b).amax() <= tol * b.amax()
+        match &self.condensed[k] {
+            Some((a, b)) => {
+                (a - d.a).amax() <= tol * a.amax() && (b - d.b).amax() <= tol * b.amax()
+            }
+            None => false,
+        }
     }
 
     /// Joint `joint`'s exact zero-order hold at sample `dt` from the arm model `arm` at
@@ -266,10 +271,8 @@ impl<const NJ: usize, const N: usize, const NZ: usize, const NM: usize>
                 Ok(())
             } else {
                 let r = self.mpcs[k].set_model(&model);
-                if r.is_ok() {
-                    self.recondensed += 1;
-                    self.condensed[k] = (models[k].a, models[k].b);
-                }
+                self.condensed[k] = r.is_ok().then_some((models[k].a, models[k].b));
+                self.recondensed += u64::from(r.is_ok());
                 r
             };
             let mpc = &mut self.mpcs[k];
