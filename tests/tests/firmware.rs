@@ -541,9 +541,9 @@ fn the_firmware_replays_each_shipped_controller_bit_for_bit_within_its_budgets()
             scenario: "king_louie/steps_nominal_3lb",
             ticks: 1500,
             // Measured first: 209.1 KiB, 84.1 KiB, 24.3 KiB; flash without the
-            // calibration block: 133.9 KiB.
+            // calibration block: 133.9 KiB, 146.1 KiB with the re-condensing tolerance.
             budget: Budget {
-                flash: 148 * 1024,
+                flash: 160 * 1024,
                 ram: 92 * 1024,
                 stack: 28 * 1024,
             },

@@ -32,6 +32,23 @@ fn trajectory<P: Plant<NX, NU>, const NX: usize, const NU: usize>(
         .collect()
 }
 
+/// Times one RK4 step per iteration, cycling through the recorded `(state, input)`s.
+fn time_steps<P: Plant<NX, NU>, const NX: usize, const NU: usize>(
+    g: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    name: &str,
+    plant: &P,
+    states: &[(SVector<f64, NX>, SVector<f64, NU>)],
+) {
+    let mut k = 0;
+    g.bench_function(name, |b| {
+        b.iter(|| {
+            let (x, u) = &states[k % states.len()];
+            k += 1;
+            rk4_step(black_box(plant), 0.0, black_box(x), u, 1e-3)
+        })
+    });
+}
+
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("rk4_step");
     g.warm_up_time(Duration::from_secs(1))
@@ -48,14 +65,7 @@ fn bench(c: &mut Criterion) {
     };
     let x0 = SVector::<f64, 16>::from_fn(|i, _| if i >= 8 { 10.0 * PA_PER_PSI } else { 0.0 });
     let states = trajectory(&arm, x0, swing, 1e-3, 4000);
-    let mut k = 0;
-    g.bench_function("king_louie_1kHz_3lb", |b| {
-        b.iter(|| {
-            let (x, u) = &states[k % states.len()];
-            k += 1;
-            rk4_step(black_box(&arm), 0.0, black_box(x), u, 1e-3)
-        })
-    });
+    time_steps(&mut g, "king_louie_1kHz_3lb", &arm, &states);
 
     let grub = Grub::default();
     let swing = |k: usize| {
@@ -64,14 +74,7 @@ fn bench(c: &mut Criterion) {
     };
     let x0 = SVector::<f64, 4>::new(0.0, 0.0, 12.0 * PA_PER_PSI, 12.0 * PA_PER_PSI);
     let states = trajectory(&grub, x0, swing, 1e-3, 4000);
-    let mut k = 0;
-    g.bench_function("grub_1kHz", |b| {
-        b.iter(|| {
-            let (x, u) = &states[k % states.len()];
-            k += 1;
-            rk4_step(black_box(&grub), 0.0, black_box(x), u, 1e-3)
-        })
-    });
+    time_steps(&mut g, "grub_1kHz", &grub, &states);
     g.finish();
 }
 

@@ -83,23 +83,23 @@ impl Default for CarrGeometry {
 }
 
 fn rot_x(a: f64) -> Matrix3<f64> {
-    let (s, c) = (libm::sin(a), libm::cos(a));
+    let (s, c) = libm::sincos(a);
     Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c)
 }
 fn rot_y(a: f64) -> Matrix3<f64> {
-    let (s, c) = (libm::sin(a), libm::cos(a));
+    let (s, c) = libm::sincos(a);
     Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c)
 }
 fn rot_z(a: f64) -> Matrix3<f64> {
-    let (s, c) = (libm::sin(a), libm::cos(a));
+    let (s, c) = libm::sincos(a);
     Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
 }
 fn drot_x(a: f64) -> Matrix3<f64> {
-    let (s, c) = (libm::sin(a), libm::cos(a));
+    let (s, c) = libm::sincos(a);
     Matrix3::new(0.0, 0.0, 0.0, 0.0, -s, -c, 0.0, c, -s)
 }
 fn drot_y(a: f64) -> Matrix3<f64> {
-    let (s, c) = (libm::sin(a), libm::cos(a));
+    let (s, c) = libm::sincos(a);
     Matrix3::new(-s, 0.0, c, 0.0, 0.0, 0.0, -c, 0.0, -s)
 }
 
@@ -391,8 +391,8 @@ impl Plant<8, MUSCLES> for Carr {
         let pressures = [x[4], x[5], x[6], x[7]];
         let f = SVector::<f64, MUSCLES>::from(self.forces(&theta, &pressures));
         let jac = p.geometry.length_jacobian(&theta);
-        let (sx, cx) = (libm::sin(theta[0]), libm::cos(theta[0]));
-        let (sy, cy) = (libm::sin(theta[1]), libm::cos(theta[1]));
+        let (sx, cx) = libm::sincos(theta[0]);
+        let (sy, cy) = libm::sincos(theta[1]);
         let gravity = Vector2::new(sx * cy, cx * sy) * (-p.mass * p.gravity * p.com_depth);
         let friction = omega.map(|w| p.friction * libm::tanh(w / p.friction_velocity));
         let torque =

@@ -74,7 +74,7 @@ impl LinkInertia {
 
 /// Rotation by `angle` about the unit `axis` (Rodrigues).
 pub fn axis_angle(axis: &Vector3<f64>, angle: f64) -> Matrix3<f64> {
-    let (s, c) = (libm::sin(angle), libm::cos(angle));
+    let (s, c) = libm::sincos(angle);
     let k = axis.cross_matrix();
     Matrix3::identity() + k * s + k * k * (1.0 - c)
 }
