@@ -121,6 +121,15 @@ impl Discrete2 {
         }
     }
 
+    /// One sample of the recursion: `[x, v]` at the next sample under the held `u`.
+    #[inline(always)]
+    fn step(&self, x: f64, v: f64, u: f64) -> (f64, f64) {
+        (
+            self.a[0][0] * x + self.a[0][1] * v + self.b[0] * u,
+            self.a[1][0] * x + self.a[1][1] * v + self.b[1] * u,
+        )
+    }
+
     fn rmse(&self, rec: &MuscleRecord) -> f64 {
         let n = rec.length.len().min(rec.voltage.len());
         if n == 0 {
@@ -131,9 +140,7 @@ impl Discrete2 {
         for (y, u) in rec.length[..n].iter().zip(&rec.voltage[..n]) {
             let e = x - y;
             sum += e * e;
-            let xn = self.a[0][0] * x + self.a[0][1] * v + self.b[0] * u;
-            v = self.a[1][0] * x + self.a[1][1] * v + self.b[1] * u;
-            x = xn;
+            (x, v) = self.step(x, v, *u);
         }
         libm::sqrt(sum / n as f64)
     }
@@ -173,9 +180,7 @@ impl Discrete2 {
                 for i in 0..M {
                     let e = x[p][i] - y[i];
                     sum[p][i] += e * e;
-                    let xn = d.a[0][0] * x[p][i] + d.a[0][1] * v[p][i] + d.b[0] * u[i];
-                    v[p][i] = d.a[1][0] * x[p][i] + d.a[1][1] * v[p][i] + d.b[1] * u[i];
-                    x[p][i] = xn;
+                    (x[p][i], v[p][i]) = d.step(x[p][i], v[p][i], u[i]);
                 }
             }
         }
@@ -243,9 +248,7 @@ pub fn simulate(
     let (mut x, mut v) = (x0[0], x0[1]);
     for (y, u) in length_out.iter_mut().zip(voltage) {
         *y = x;
-        let xn = d.a[0][0] * x + d.a[0][1] * v + d.b[0] * u;
-        v = d.a[1][0] * x + d.a[1][1] * v + d.b[1] * u;
-        x = xn;
+        (x, v) = d.step(x, v, *u);
     }
     Ok(())
 }
