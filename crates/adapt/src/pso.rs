@@ -330,27 +330,14 @@ impl<const N: usize, const D: usize> Swarm<N, D> {
     /// One swarm evaluation (see the module docs), fitness evaluated serially in particle
     /// order. Returns the best so far.
     pub fn step<F: FnMut(&[f64; D]) -> f64>(&mut self, mut fitness: F) -> PsoResult<D> {
-        self.prepare();
-        for i in 0..self.n {
-            self.fit[i] = fitness(&self.x[i]);
-        }
-        self.update_bests();
-        self.best()
+        self.step_chunks(1, |xs, out| out[0] = fitness(&xs[0]))
     }
 
     /// [`Swarm::step`] with the fitness evaluated in parallel over the swarm (rayon);
     /// bit-identical to it for a pure fitness.
     #[cfg(feature = "parallel")]
     pub fn step_parallel<F: Fn(&[f64; D]) -> f64 + Sync>(&mut self, fitness: F) -> PsoResult<D> {
-        use rayon::prelude::*;
-        self.prepare();
-        let n = self.n;
-        self.x[..n]
-            .par_iter()
-            .zip(self.fit[..n].par_iter_mut())
-            .for_each(|(x, f)| *f = fitness(x));
-        self.update_bests();
-        self.best()
+        self.step_chunks_parallel(1, |xs, out| out[0] = fitness(&xs[0]))
     }
 
     /// [`Swarm::step`] with the fitness evaluated `chunk` particles at a time:
@@ -364,10 +351,10 @@ impl<const N: usize, const D: usize> Swarm<N, D> {
         mut fitness: F,
     ) -> PsoResult<D> {
         self.prepare();
-        let n = self.n;
+        let (n, chunk) = (self.n, chunk.max(1));
         for (xs, out) in self.x[..n]
-            .chunks(chunk.max(1))
-            .zip(self.fit[..n].chunks_mut(chunk.max(1)))
+            .chunks(chunk)
+            .zip(self.fit[..n].chunks_mut(chunk))
         {
             fitness(xs, out);
         }
@@ -385,10 +372,10 @@ impl<const N: usize, const D: usize> Swarm<N, D> {
     ) -> PsoResult<D> {
         use rayon::prelude::*;
         self.prepare();
-        let n = self.n;
+        let (n, chunk) = (self.n, chunk.max(1));
         self.x[..n]
-            .par_chunks(chunk.max(1))
-            .zip(self.fit[..n].par_chunks_mut(chunk.max(1)))
+            .par_chunks(chunk)
+            .zip(self.fit[..n].par_chunks_mut(chunk))
             .for_each(|(xs, out)| fitness(xs, out));
         self.update_bests();
         self.best()
