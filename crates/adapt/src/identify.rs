@@ -13,7 +13,7 @@
 //! matrix exponential per candidate (negligible against thousands of samples) and then
 //! six multiply–adds per sample. RK4 would be approximate for the same data and cost
 //! four model evaluations per sample. The fitness simulates every muscle of a
-//! recording, and two particles, side by side (independent recursions interleaved,
+//! recording, and four particles, side by side (independent recursions in vector lanes,
 //! each with its own operations in its own order, so the values are the same to the
 //! bit as one at a time).
 //!
@@ -149,8 +149,10 @@ impl Discrete2 {
     /// [`Self::rmse`] in muscle order gives. Recordings of one length run side by side,
     /// one sample of every model and muscle per step: each recursion is a chain of
     /// dependent multiply–adds, and `K · M` independent chains keep the floating-point
-    /// units busy where one waits on each result (each chain's own operations and
-    /// their order are unchanged).
+    /// units busy where one waits on each result. The models are the lanes: for each
+    /// muscle, the `K` recursions read the same sample and apply their own
+    /// coefficients, so the innermost loop is one vector operation per term (each
+    /// chain's own operations and their order are unchanged).
     fn rmse_sums<const K: usize, const M: usize>(
         models: &[Discrete2; K],
         muscles: &[MuscleRecord; M],
@@ -162,29 +164,31 @@ impl Discrete2 {
         if n == 0 || !same {
             return core::array::from_fn(|p| muscles.iter().map(|m| models[p].rmse(m)).sum());
         }
+        let lanes =
+            |f: fn(&Discrete2) -> f64| -> [f64; K] { core::array::from_fn(|p| f(&models[p])) };
+        let (a00, a01) = (lanes(|d| d.a[0][0]), lanes(|d| d.a[0][1]));
+        let (a10, a11) = (lanes(|d| d.a[1][0]), lanes(|d| d.a[1][1]));
+        let (b0, b1) = (lanes(|d| d.b[0]), lanes(|d| d.b[1]));
         let length: [&[f64]; M] = core::array::from_fn(|i| &muscles[i].length[..n]);
         let voltage: [&[f64]; M] = core::array::from_fn(|i| &muscles[i].voltage[..n]);
-        let mut x = [[0.0; M]; K];
-        let mut v = [[0.0; M]; K];
-        for p in 0..K {
-            for i in 0..M {
-                x[p][i] = length[i][0];
-                v[p][i] = muscles[i].initial_velocity;
-            }
-        }
-        let mut sum = [[0.0; M]; K];
+        let mut x: [[f64; K]; M] = core::array::from_fn(|i| [length[i][0]; K]);
+        let mut v: [[f64; K]; M] = core::array::from_fn(|i| [muscles[i].initial_velocity; K]);
+        let mut sum = [[0.0; K]; M];
         for k in 0..n {
-            let y: [f64; M] = core::array::from_fn(|i| length[i][k]);
-            let u: [f64; M] = core::array::from_fn(|i| voltage[i][k]);
-            for (p, d) in models.iter().enumerate() {
-                for i in 0..M {
-                    let e = x[p][i] - y[i];
-                    sum[p][i] += e * e;
-                    (x[p][i], v[p][i]) = d.step(x[p][i], v[p][i], u[i]);
+            for i in 0..M {
+                let (y, u) = (length[i][k], voltage[i][k]);
+                let (x, v, sum) = (&mut x[i], &mut v[i], &mut sum[i]);
+                for p in 0..K {
+                    let e = x[p] - y;
+                    sum[p] += e * e;
+                    // Discrete2::step, lane by lane.
+                    let xn = a00[p] * x[p] + a01[p] * v[p] + b0[p] * u;
+                    let vn = a10[p] * x[p] + a11[p] * v[p] + b1[p] * u;
+                    (x[p], v[p]) = (xn, vn);
                 }
             }
         }
-        core::array::from_fn(|p| sum[p].iter().map(|s| libm::sqrt(s / n as f64)).sum())
+        core::array::from_fn(|p| sum.iter().map(|s| libm::sqrt(s[p] / n as f64)).sum())
     }
 }
 
@@ -201,30 +205,39 @@ pub fn fitness<const M: usize>(params: &[f64; 3], recording: &Recording<M>) -> f
     Discrete2::rmse_sums(&[d], &recording.muscles)[0]
 }
 
+/// Particles whose fitness runs side by side (the lanes of [`Discrete2::rmse_sums`]).
+const LANES: usize = 4;
+
 /// [`fitness`] of each particle in `params` into `out` (the same values to the bit),
-/// two particles at a time side by side when the recording has fewer than four
-/// muscles (so that at least four recursions run together).
+/// [`LANES`] particles at a time side by side (a shorter chunk two or one at a time).
 fn fitness_chunk<const M: usize>(params: &[[f64; 3]], recording: &Recording<M>, out: &mut [f64]) {
     let model = |p: &[f64; 3]| Discrete2::new(&PamLinear::from_array(*p), recording.dt);
-    match params {
-        [p, q] => {
-            let f = Discrete2::rmse_sums(&[model(p), model(q)], &recording.muscles);
-            out.copy_from_slice(&f);
-        }
-        _ => {
-            for (p, f) in params.iter().zip(out) {
-                *f = Discrete2::rmse_sums(&[model(p)], &recording.muscles)[0];
+    let mut rest = params;
+    let mut out = out;
+    while !rest.is_empty() {
+        let k = if rest.len() >= LANES {
+            LANES
+        } else {
+            rest.len().min(2)
+        };
+        let (now, later) = rest.split_at(k);
+        let (o, o_later) = core::mem::take(&mut out).split_at_mut(k);
+        match now {
+            [p, q, r, s] => {
+                let models = [model(p), model(q), model(r), model(s)];
+                o.copy_from_slice(&Discrete2::rmse_sums(&models, &recording.muscles));
+            }
+            [p, q] => {
+                let models = [model(p), model(q)];
+                o.copy_from_slice(&Discrete2::rmse_sums(&models, &recording.muscles));
+            }
+            _ => {
+                for (p, f) in now.iter().zip(o) {
+                    *f = Discrete2::rmse_sums(&[model(p)], &recording.muscles)[0];
+                }
             }
         }
-    }
-}
-
-/// Particles per fitness call for a recording of `M` muscles (see [`fitness_chunk`]).
-const fn chunk_for(muscles: usize) -> usize {
-    if muscles < 8 {
-        2
-    } else {
-        1
+        (rest, out) = (later, o_later);
     }
 }
 
@@ -397,7 +410,7 @@ pub fn identify_single<const N: usize, const M: usize>(
     settings.validate()?;
     let mut swarm = Swarm::<N, 3>::new(settings.pso, settings.bounds)?;
     while !swarm.is_done() {
-        swarm.step_chunks(chunk_for(M), |xs, out| fitness_chunk(xs, recording, out));
+        swarm.step_chunks(LANES, |xs, out| fitness_chunk(xs, recording, out));
     }
     Ok(ModelFit::from(swarm.best()))
 }
@@ -410,7 +423,7 @@ pub fn identify_dual<const N: usize>(
     settings: &IdentifySettings,
 ) -> Result<DualFit, AdaptError> {
     run_dual::<N>(upper, lower, settings, |swarm, recording| {
-        swarm.step_chunks(chunk_for(2), |xs, out| fitness_chunk(xs, recording, out));
+        swarm.step_chunks(LANES, |xs, out| fitness_chunk(xs, recording, out));
     })
 }
 
@@ -450,7 +463,7 @@ pub fn identify_single_parallel<const N: usize, const M: usize>(
     settings.validate()?;
     let mut swarm = Swarm::<N, 3>::new(settings.pso, settings.bounds)?;
     while !swarm.is_done() {
-        swarm.step_chunks_parallel(chunk_for(M), |xs, out| fitness_chunk(xs, recording, out));
+        swarm.step_chunks_parallel(LANES, |xs, out| fitness_chunk(xs, recording, out));
     }
     Ok(ModelFit::from(swarm.best()))
 }
@@ -463,7 +476,7 @@ pub fn identify_dual_parallel<const N: usize>(
     settings: &IdentifySettings,
 ) -> Result<DualFit, AdaptError> {
     run_dual::<N>(upper, lower, settings, |swarm, recording| {
-        swarm.step_chunks_parallel(chunk_for(2), |xs, out| fitness_chunk(xs, recording, out));
+        swarm.step_chunks_parallel(LANES, |xs, out| fitness_chunk(xs, recording, out));
     })
 }
 
@@ -713,14 +726,25 @@ mod tests {
             let alone: f64 = data.upper().muscles.iter().map(|m| d.rmse(m)).sum();
             assert_eq!(pair.map(f64::to_bits), [alone.to_bits(); 2]);
         }
-        let mut out = [0.0; 3];
-        fitness_chunk(&models, &data.lower(), &mut out);
-        for (p, f) in models.iter().zip(out) {
-            assert_eq!(f.to_bits(), fitness(p, &data.lower()).to_bits());
-        }
-        fitness_chunk(&models[..2], &data.lower(), &mut out[..2]);
-        for (p, f) in models[..2].iter().zip(out) {
-            assert_eq!(f.to_bits(), fitness(p, &data.lower()).to_bits());
+        // Chunks of 7 (four, two, one side by side), 4, 3 (two, one) and 2, on two and
+        // on four muscles, against the plain recursion of each muscle alone.
+        let seven: [[f64; 3]; 7] = core::array::from_fn(|i| {
+            [20.0 + 6.0 * i as f64, 12.0 - i as f64, 0.5 + 0.1 * i as f64]
+        });
+        let alone = |p: &[f64; 3], muscles: &[MuscleRecord]| -> f64 {
+            let d = Discrete2::new(&PamLinear::from_array(*p), rec.dt);
+            muscles.iter().map(|m| d.rmse(m)).sum()
+        };
+        for len in [7, 4, 3, 2] {
+            let mut out = [0.0; 7];
+            fitness_chunk(&seven[..len], &data.lower(), &mut out[..len]);
+            for (p, f) in seven[..len].iter().zip(out) {
+                assert_eq!(f.to_bits(), alone(p, &data.lower().muscles).to_bits());
+            }
+            fitness_chunk(&seven[..len], &rec, &mut out[..len]);
+            for (p, f) in seven[..len].iter().zip(out) {
+                assert_eq!(f.to_bits(), alone(p, &rec.muscles).to_bits());
+            }
         }
         // Muscles of different lengths fall back to one at a time.
         let short = MuscleRecord::new(&data.length[0][..100], &data.voltage[0][..100]);
