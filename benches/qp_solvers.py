@@ -1,7 +1,7 @@
 """The embedded MPC solver against DAQP, OSQP and ProxQP on the same closed-loop QPs.
 
-    pip install daqp osqp proxsuite       # from PyPI, as their users install them
-    python benches/qp_solvers.py [--steps N] [--repeat R]
+    pip install daqp osqp proxsuite scipy  # from PyPI, as their users install them
+    python benches/qp_solvers.py [--steps N]
 
 The QPs are the Grub's MPC (paper A's 1-DoF robot, 4 states, 2 inputs; N = 20,
 N_u = 8; input box, rate limits and soft joint limits) along a closed loop of setpoint
@@ -10,8 +10,13 @@ steps, exported from `softctl.Mpc.qp()` one per step (`½ zᵀHz + gᵀz`, `lb �
 
 - softctl: `Mpc.solve` (the Rust call, timed inside it: refreshing the QP's vectors from
   the state, then the warm-started dual active-set solve);
-- DAQP: `daqp.solve(H, f, A, bupper, blower)` per step (its Python API builds and
-  factorises each call), simple bounds passed as such, default tolerances;
+- DAQP through its C API, as an embedded user runs it (`benches/daqp_harness.c`, built
+  against DAQP's C sources from its PyPI sdist, pinned by hash, with DAQP's own
+  compiler flags, and again with `-march=native`): set up once, then per step the new
+  linear term and bounds, `daqp_update_ldp` and a warm-started `daqp_solve`, timed in C;
+  needs a C compiler (`cc`) and the sdist's download;
+- DAQP through its Python API: `daqp.solve(H, f, A, bupper, blower)` per step (which
+  builds and factorises each call), simple bounds passed as such, default tolerances;
 - OSQP: set up once with the sparse `P` and `[I; A]`, then `update(q, l, u)` and a
   warm-started `solve()` per step, default settings (eps 1e-3), and again at 1e-8;
 - ProxQP (proxsuite, dense): `init` once, `update(g, l, u, l_box, u_box)` and `solve()`
@@ -25,6 +30,7 @@ run on a shared machine: compare ratios within one run.
 """
 
 import argparse
+import subprocess
 import time
 
 import numpy as np
@@ -81,6 +87,66 @@ def run_daqp(qps):
         moves.append(np.asarray(x)[:2] if flag == 1 else np.full(2, np.nan))
         assert len(x) == n
     return np.array(moves), np.array(wall), np.array(own)
+
+
+# DAQP's C sources: its PyPI sdist, pinned by hash (the C API is not reachable from its
+# Python package, which sets up and factorises on every call).
+DAQP_SDIST = (
+    "https://files.pythonhosted.org/packages/c2/5d/6ae925a74c02e68a1356a49261dc42af98fa1cda"
+    "75c16428e49cb7b1f0f9/daqp-0.11.0.tar.gz"
+)
+DAQP_SHA256 = "2f27baf18d2acca14186498e651b34e0bed455627e777d3fd8ba655e7e40f920"
+# The flags of DAQP's own Python build (its setup.py) without its timers (-DPROFILING),
+# which would add two clock reads to every solve; and again for this machine's CPU.
+DAQP_FLAGS = ["-O3", "-fassociative-math", "-fno-signed-zeros", "-fno-trapping-math"]
+
+
+def daqp_harness(native):
+    """benches/daqp_harness.c built against DAQP's C sources (cached under target/daqp)."""
+    import hashlib
+    import io
+    import tarfile
+    import urllib.request
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent
+    root = here.parent / "target" / "daqp"
+    src = root / "daqp-0.11.0" / "csrc"
+    if not src.exists():
+        data = urllib.request.urlopen(DAQP_SDIST, timeout=60).read()
+        if hashlib.sha256(data).hexdigest() != DAQP_SHA256:
+            raise RuntimeError("DAQP sdist: hash mismatch")
+        root.mkdir(parents=True, exist_ok=True)
+        with tarfile.open(fileobj=io.BytesIO(data)) as tar:
+            tar.extractall(root, filter="data")
+    flags = DAQP_FLAGS + (["-march=native"] if native else [])
+    exe = root / ("daqp_harness_native" if native else "daqp_harness")
+    sources = sorted(str(p) for p in (src / "src").glob("*.c"))
+    subprocess.run(["cc", *flags, "-I", str(src / "include"), str(here / "daqp_harness.c"),
+                    *sources, "-lm", "-o", str(exe)], check=True)
+    return exe
+
+
+def run_daqp_c(qps, native=False):
+    import tempfile
+
+    n, m = len(qps[0]["g"]), len(qps[0]["bl"])
+    for qp in qps:  # the harness sets up once: H and A must not change
+        assert np.array_equal(qp["H"], qps[0]["H"]) and np.array_equal(qp["A"], qps[0]["A"])
+    exe = daqp_harness(native)
+    with tempfile.NamedTemporaryFile(suffix=".bin") as f:
+        f.write(np.array([n, m, len(qps)], dtype="<i4").tobytes())
+        f.write(np.ascontiguousarray(qps[0]["H"], dtype="<f8").tobytes())
+        f.write(np.ascontiguousarray(qps[0]["A"], dtype="<f8").reshape(m, n).tobytes())
+        for qp in qps:
+            for key in ("g", "lb", "ub", "bl", "bu"):
+                f.write(np.asarray(qp[key], dtype="<f8").tobytes())
+        f.flush()
+        out = subprocess.run([str(exe), f.name], check=True, capture_output=True, text=True).stdout
+    rows = [line.split() for line in out.splitlines()]
+    own = np.array([float(r[0]) * 1e-9 for r in rows])
+    moves = np.array([[float(r[3]), float(r[4])] if int(r[1]) == 1 else [np.nan, np.nan] for r in rows])
+    return moves, np.full(len(rows), np.nan), own
 
 
 def run_osqp(qps, eps=None):
@@ -150,7 +216,9 @@ def main():
     print("|---|---|---|---|---|---|")
     med, p99 = stats(rust)
     print(f"| softctl embedded (`Mpc.solve`: QP refresh + warm solve) | {med} | {p99} | — | 0 | 0 |")
-    rows = [("DAQP 0.x, `daqp.solve` per step, defaults", run_daqp)]
+    rows = [("DAQP 0.11 C API: `daqp_update_ldp` + warm `daqp_solve` per step, defaults, DAQP's flags", run_daqp_c)]
+    rows.append(("the same, also `-march=native`", lambda q: run_daqp_c(q, native=True)))
+    rows.append(("DAQP, `daqp.solve` per step (Python API: sets up every call), defaults", run_daqp))
     rows.append(("OSQP, `update` + warm `solve`, defaults (eps 1e-3)", lambda q: run_osqp(q)))
     rows.append(("OSQP, `update` + warm `solve`, eps 1e-8, polished", lambda q: run_osqp(q, 1e-8)))
     rows.append(("ProxQP dense, `update` + `solve`, defaults", run_proxqp))
@@ -159,6 +227,9 @@ def main():
             moves, wall, own = fn(qps)
         except ImportError as e:
             print(f"| {name} | not installed ({e.name}) | | | |")
+            continue
+        except (OSError, RuntimeError, subprocess.CalledProcessError) as e:
+            print(f"| {name} | not available ({e}) | | | |")
             continue
         ok = np.all(np.isfinite(moves), axis=1)
         dev = np.max(np.abs(moves[ok] - ref[ok])) / (P_MAX / 1000.0) if ok.any() else np.nan
