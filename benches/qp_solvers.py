@@ -127,13 +127,14 @@ def daqp_harness(native):
     return exe
 
 
-def run_daqp_c(qps, native=False):
+def replay(qps, command):
+    """Runs `command QPS.bin` on the QPs (the format of benches/daqp_harness.c) and
+    reads its per-step lines: nanoseconds, success, iterations, first move."""
     import tempfile
 
     n, m = len(qps[0]["g"]), len(qps[0]["bl"])
-    for qp in qps:  # the harness sets up once: H and A must not change
+    for qp in qps:  # the replays set up once: H and A must not change
         assert np.array_equal(qp["H"], qps[0]["H"]) and np.array_equal(qp["A"], qps[0]["A"])
-    exe = daqp_harness(native)
     with tempfile.NamedTemporaryFile(suffix=".bin") as f:
         f.write(np.array([n, m, len(qps)], dtype="<i4").tobytes())
         f.write(np.ascontiguousarray(qps[0]["H"], dtype="<f8").tobytes())
@@ -142,11 +143,24 @@ def run_daqp_c(qps, native=False):
             for key in ("g", "lb", "ub", "bl", "bu"):
                 f.write(np.asarray(qp[key], dtype="<f8").tobytes())
         f.flush()
-        out = subprocess.run([str(exe), f.name], check=True, capture_output=True, text=True).stdout
+        out = subprocess.run([*command, f.name], check=True, capture_output=True, text=True).stdout
     rows = [line.split() for line in out.splitlines()]
     own = np.array([float(r[0]) * 1e-9 for r in rows])
     moves = np.array([[float(r[3]), float(r[4])] if int(r[1]) == 1 else [np.nan, np.nan] for r in rows])
     return moves, np.full(len(rows), np.nan), own
+
+
+def run_daqp_c(qps, native=False):
+    return replay(qps, [str(daqp_harness(native))])
+
+
+def run_embedded_replay(qps):
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    subprocess.run(["cargo", "build", "--quiet", "--release", "-p", "softctl-mpc", "--example", "qp_replay"],
+                   cwd=root, check=True)
+    return replay(qps, [str(root / "target" / "release" / "examples" / "qp_replay")])
 
 
 def run_osqp(qps, eps=None):
@@ -216,7 +230,8 @@ def main():
     print("|---|---|---|---|---|---|")
     med, p99 = stats(rust)
     print(f"| softctl embedded (`Mpc.solve`: QP refresh + warm solve) | {med} | {p99} | — | 0 | 0 |")
-    rows = [("DAQP 0.11 C API: `daqp_update_ldp` + warm `daqp_solve` per step, defaults, DAQP's flags", run_daqp_c)]
+    rows = [("softctl embedded, the solve alone (`qp_replay`: bounds and linear term written, warm `ActiveSet::solve`)", run_embedded_replay)]
+    rows.append(("DAQP 0.11 C API: `daqp_update_ldp` + warm `daqp_solve` per step, defaults, DAQP's flags", run_daqp_c))
     rows.append(("the same, also `-march=native`", lambda q: run_daqp_c(q, native=True)))
     rows.append(("DAQP, `daqp.solve` per step (Python API: sets up every call), defaults", run_daqp))
     rows.append(("OSQP, `update` + warm `solve`, defaults (eps 1e-3)", lambda q: run_osqp(q)))
