@@ -11,7 +11,9 @@
  * Input (argv[1], little-endian): int32 n, m (general rows), steps; then H (n*n,
  * row-major) and A (m*n, row-major) as doubles; then per step f, lb, ub (n each) and
  * bl, bu (m each) as doubles. H and A are the same in every step.
- * Output (stdout), one line per step: nanoseconds, exitflag, iterations, x[0], x[1].
+ * argv[2] (default 1): passes over the whole sequence, each from a fresh setup.
+ * Output (stdout), one line per step and pass: nanoseconds, exitflag, iterations,
+ * x[0], x[1].
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -44,36 +46,9 @@ static long long now_ns(void) {
     return (long long)t.tv_sec * 1000000000LL + t.tv_nsec;
 }
 
-int main(int argc, char **argv) {
-    if (argc != 2) {
-        fprintf(stderr, "usage: daqp_harness QPS.bin\n");
-        return 2;
-    }
-    FILE *in = fopen(argv[1], "rb");
-    if (in == NULL) {
-        perror(argv[1]);
-        return 2;
-    }
-    int dims[3];
-    read_all(in, dims, sizeof(int), 3);
-    const int n = dims[0], m = dims[1], steps = dims[2];
-    double *h = doubles(in, (size_t)n * n);
-    double *a = doubles(in, (size_t)m * n);
-    double *data = doubles(in, (size_t)steps * (3 * n + 2 * m));
-    fclose(in);
-
-    /* DAQP's layout: bounds of the simple bounds first, then of the general rows. */
-    double *f = malloc(n * sizeof(double));
-    double *bupper = malloc((n + m) * sizeof(double));
-    double *blower = malloc((n + m) * sizeof(double));
-    int *sense = calloc(n + m, sizeof(int));
-    const double *first = data;
-    memcpy(f, first, n * sizeof(double));
-    memcpy(blower, first + n, n * sizeof(double));
-    memcpy(bupper, first + 2 * n, n * sizeof(double));
-    memcpy(blower + n, first + 3 * n, m * sizeof(double));
-    memcpy(bupper + n, first + 3 * n + m, m * sizeof(double));
-
+/* One pass: set up on the first step's data, then every step's update + solve. */
+static void run(int n, int m, int steps, double *h, double *a, const double *data,
+                double *f, double *bupper, double *blower, int *sense) {
     DAQPProblem qp = {0};
     qp.n = n;
     qp.m = n + m;
@@ -90,7 +65,7 @@ int main(int argc, char **argv) {
     double setup_time = 0.0;
     if (setup_daqp(&qp, &work, &setup_time) < 0) {
         fprintf(stderr, "daqp_harness: setup_daqp failed\n");
-        return 1;
+        exit(1);
     }
     double *x = malloc(n * sizeof(double));
     double *lam = malloc((n + m) * sizeof(double));
@@ -115,6 +90,45 @@ int main(int argc, char **argv) {
         }
         long long t1 = now_ns();
         printf("%lld %d %d %.17g %.17g\n", t1 - t0, flag, res.iter, x[0], x[1]);
+    }
+    free(x);
+    free(lam);
+    free_daqp_workspace(&work);
+    free_daqp_ldp(&work);
+}
+
+int main(int argc, char **argv) {
+    if (argc < 2 || argc > 3) {
+        fprintf(stderr, "usage: daqp_harness QPS.bin [PASSES]\n");
+        return 2;
+    }
+    const int passes = argc == 3 ? atoi(argv[2]) : 1;
+    FILE *in = fopen(argv[1], "rb");
+    if (in == NULL) {
+        perror(argv[1]);
+        return 2;
+    }
+    int dims[3];
+    read_all(in, dims, sizeof(int), 3);
+    const int n = dims[0], m = dims[1], steps = dims[2];
+    double *h = doubles(in, (size_t)n * n);
+    double *a = doubles(in, (size_t)m * n);
+    double *data = doubles(in, (size_t)steps * (3 * n + 2 * m));
+    fclose(in);
+
+    /* DAQP's layout: bounds of the simple bounds first, then of the general rows. */
+    double *f = malloc(n * sizeof(double));
+    double *bupper = malloc((n + m) * sizeof(double));
+    double *blower = malloc((n + m) * sizeof(double));
+    int *sense = calloc(n + m, sizeof(int));
+    const double *first = data;
+    for (int pass = 0; pass < passes; pass++) {
+        memcpy(f, first, n * sizeof(double));
+        memcpy(blower, first + n, n * sizeof(double));
+        memcpy(bupper, first + 2 * n, n * sizeof(double));
+        memcpy(blower + n, first + 3 * n, m * sizeof(double));
+        memcpy(bupper + n, first + 3 * n + m, m * sizeof(double));
+        run(n, m, steps, h, a, data, f, bupper, blower, sense);
     }
     return 0;
 }

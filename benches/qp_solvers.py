@@ -22,7 +22,8 @@ steps, exported from `softctl.Mpc.qp()` one per step (`½ zᵀHz + gᵀz`, `lb �
 - ProxQP (proxsuite, dense): `init` once, `update(g, l, u, l_box, u_box)` and `solve()`
   per step, default settings (infinite bounds as ±1e20).
 
-For each: the median and p99 of the time the solver reports for itself and the Python
+For each: the median and p99 of the time the solver reports for itself (for the two
+compiled replays, each step's fastest of their interleaved passes) and the Python
 call's median wall time, the steps it reported as not solved, and the largest
 difference of its first move from the embedded solver's over the solved steps, as a
 fraction of the input range. Times are one
@@ -127,14 +128,23 @@ def daqp_harness(native):
     return exe
 
 
-def replay(qps, command):
-    """Runs `command QPS.bin` on the QPs (the format of benches/daqp_harness.c) and
-    reads its per-step lines: nanoseconds, success, iterations, first move."""
+# The compiled replays (the embedded solver's and DAQP's C API) run in ROUNDS
+# interleaved rounds of PASSES passes over the recorded sequence, each pass from a fresh
+# setup; each step's time is its fastest over all of them, so an interruption of the
+# shared machine, or a slow spell during one solver's turn, counts for neither.
+ROUNDS, PASSES = 5, 3
+
+
+def compiled_replays(qps, commands):
+    """Runs each `command QPS.bin PASSES` (the format of benches/daqp_harness.c) in
+    interleaved rounds; per command, the first pass's first moves (NaN where not
+    solved) and each step's fastest time."""
     import tempfile
 
     n, m = len(qps[0]["g"]), len(qps[0]["bl"])
     for qp in qps:  # the replays set up once: H and A must not change
         assert np.array_equal(qp["H"], qps[0]["H"]) and np.array_equal(qp["A"], qps[0]["A"])
+    best, moves = {}, {}
     with tempfile.NamedTemporaryFile(suffix=".bin") as f:
         f.write(np.array([n, m, len(qps)], dtype="<i4").tobytes())
         f.write(np.ascontiguousarray(qps[0]["H"], dtype="<f8").tobytes())
@@ -143,24 +153,27 @@ def replay(qps, command):
             for key in ("g", "lb", "ub", "bl", "bu"):
                 f.write(np.asarray(qp[key], dtype="<f8").tobytes())
         f.flush()
-        out = subprocess.run([*command, f.name], check=True, capture_output=True, text=True).stdout
-    rows = [line.split() for line in out.splitlines()]
-    own = np.array([float(r[0]) * 1e-9 for r in rows])
-    moves = np.array([[float(r[3]), float(r[4])] if int(r[1]) == 1 else [np.nan, np.nan] for r in rows])
-    return moves, np.full(len(rows), np.nan), own
+        for _ in range(ROUNDS):
+            for name, command in commands:
+                out = subprocess.run([*command, f.name, str(PASSES)], check=True,
+                                     capture_output=True, text=True).stdout
+                rows = [line.split() for line in out.splitlines()]
+                assert len(rows) == PASSES * len(qps)
+                ns = np.array([float(r[0]) for r in rows]).reshape(PASSES, len(qps)).min(axis=0)
+                best[name] = np.minimum(best.get(name, ns), ns)
+                moves[name] = np.array([[float(r[3]), float(r[4])] if int(r[1]) == 1 else [np.nan] * 2
+                                        for r in rows[:len(qps)]])
+    return {name: (moves[name], np.full(len(qps), np.nan), best[name] * 1e-9) for name, _ in commands}
 
 
-def run_daqp_c(qps, native=False):
-    return replay(qps, [str(daqp_harness(native))])
-
-
-def run_embedded_replay(qps):
+def embedded_replay():
+    """The `qp_replay` example, built in release."""
     from pathlib import Path
 
     root = Path(__file__).resolve().parent.parent
     subprocess.run(["cargo", "build", "--quiet", "--release", "-p", "softctl-mpc", "--example", "qp_replay"],
                    cwd=root, check=True)
-    return replay(qps, [str(root / "target" / "release" / "examples" / "qp_replay")])
+    return root / "target" / "release" / "examples" / "qp_replay"
 
 
 def run_osqp(qps, eps=None):
@@ -230,9 +243,21 @@ def main():
     print("|---|---|---|---|---|---|")
     med, p99 = stats(rust)
     print(f"| softctl embedded (`Mpc.solve`: QP refresh + warm solve) | {med} | {p99} | — | 0 | 0 |")
-    rows = [("softctl embedded, the solve alone (`qp_replay`: bounds and linear term written, warm `ActiveSet::solve`)", run_embedded_replay)]
-    rows.append(("DAQP 0.11 C API: `daqp_update_ldp` + warm `daqp_solve` per step, defaults, DAQP's flags", run_daqp_c))
-    rows.append(("the same, also `-march=native`", lambda q: run_daqp_c(q, native=True)))
+    compiled = [
+        ("softctl embedded, the solve alone (`qp_replay`: bounds and linear term written, warm `ActiveSet::solve`)",
+         embedded_replay),
+        ("DAQP 0.11 C API: `daqp_update_ldp` + warm `daqp_solve` per step, defaults, DAQP's flags",
+         lambda: daqp_harness(native=False)),
+        ("the same, also `-march=native`", lambda: daqp_harness(native=True)),
+    ]
+    commands = []
+    for name, build in compiled:
+        try:
+            commands.append((name, [str(build())]))
+        except (OSError, RuntimeError, subprocess.CalledProcessError) as e:
+            print(f"| {name} | not available ({e}) | | | |")
+    results = compiled_replays(qps, commands) if commands else {}
+    rows = [(name, lambda q, name=name: results[name]) for name, _ in commands]
     rows.append(("DAQP, `daqp.solve` per step (Python API: sets up every call), defaults", run_daqp))
     rows.append(("OSQP, `update` + warm `solve`, defaults (eps 1e-3)", lambda q: run_osqp(q)))
     rows.append(("OSQP, `update` + warm `solve`, eps 1e-8, polished", lambda q: run_osqp(q, 1e-8)))
