@@ -13,7 +13,7 @@
 //! matrix exponential per candidate (negligible against thousands of samples) and then
 //! six multiply–adds per sample. RK4 would be approximate for the same data and cost
 //! four model evaluations per sample. The fitness simulates every muscle of a
-//! recording, and four particles, side by side (independent recursions in vector lanes,
+//! recording, and four particles, side by side (independent recursions interleaved,
 //! each with its own operations in its own order, so the values are the same to the
 //! bit as one at a time).
 //!
@@ -149,10 +149,10 @@ impl Discrete2 {
     /// [`Self::rmse`] in muscle order gives. Recordings of one length run side by side,
     /// one sample of every model and muscle per step: each recursion is a chain of
     /// dependent multiply–adds, and `K · M` independent chains keep the floating-point
-    /// units busy where one waits on each result. The models are the lanes: for each
-    /// muscle, the `K` recursions read the same sample and apply their own
-    /// coefficients, so the innermost loop is one vector operation per term (each
-    /// chain's own operations and their order are unchanged).
+    /// units busy where one waits on each result. The models are the innermost loop:
+    /// for each muscle, the `K` recursions read the same sample and apply their own
+    /// coefficients, independent operations the compiler can put in vector lanes
+    /// (each chain's own operations and their order are unchanged).
     fn rmse_sums<const K: usize, const M: usize>(
         models: &[Discrete2; K],
         muscles: &[MuscleRecord; M],
@@ -164,11 +164,6 @@ impl Discrete2 {
         if n == 0 || !same {
             return core::array::from_fn(|p| muscles.iter().map(|m| models[p].rmse(m)).sum());
         }
-        let lanes =
-            |f: fn(&Discrete2) -> f64| -> [f64; K] { core::array::from_fn(|p| f(&models[p])) };
-        let (a00, a01) = (lanes(|d| d.a[0][0]), lanes(|d| d.a[0][1]));
-        let (a10, a11) = (lanes(|d| d.a[1][0]), lanes(|d| d.a[1][1]));
-        let (b0, b1) = (lanes(|d| d.b[0]), lanes(|d| d.b[1]));
         let length: [&[f64]; M] = core::array::from_fn(|i| &muscles[i].length[..n]);
         let voltage: [&[f64]; M] = core::array::from_fn(|i| &muscles[i].voltage[..n]);
         let mut x: [[f64; K]; M] = core::array::from_fn(|i| [length[i][0]; K]);
@@ -181,10 +176,7 @@ impl Discrete2 {
                 for p in 0..K {
                     let e = x[p] - y;
                     sum[p] += e * e;
-                    // Discrete2::step, lane by lane.
-                    let xn = a00[p] * x[p] + a01[p] * v[p] + b0[p] * u;
-                    let vn = a10[p] * x[p] + a11[p] * v[p] + b1[p] * u;
-                    (x[p], v[p]) = (xn, vn);
+                    (x[p], v[p]) = models[p].step(x[p], v[p], u);
                 }
             }
         }
