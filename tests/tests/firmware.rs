@@ -529,11 +529,13 @@ fn the_firmware_replays_each_shipped_controller_bit_for_bit_within_its_budgets()
             scenario: "grub/table1_mrac_mpc",
             ticks: 1000,
             // Measured first: 182.5 KiB, 103.9 KiB, 0.5 KiB; flash without the
-            // calibration block (counted until then): 113.3 KiB.
+            // calibration block (counted until then): 113.3 KiB. With the control
+            // horizon of 10 moves (from 20): 109.8 KiB, 39.8 KiB, 1.8 KiB (smaller
+            // loops inlined into the step, with their temporaries).
             budget: Budget {
-                flash: 125 * 1024,
-                ram: 112 * 1024,
-                stack: 1024,
+                flash: 121 * 1024,
+                ram: 44 * 1024,
+                stack: 2 * 1024,
             },
         },
         Case {

@@ -5,7 +5,7 @@
 
 use nalgebra::{Vector1, Vector2, Vector4};
 use softctl_mpc::clarabel_backend::ClarabelQp;
-use softctl_mpc::{GrubMpc, Limits, Mpc, MpcSettings, Preview};
+use softctl_mpc::{GrubMpc, Limits, Mpc, Preview};
 use softctl_plant::units::{deg_to_rad, PA_PER_PSI};
 use softctl_plant::{simulate_hold, Plant};
 use softctl_tests::GrubProblem;
@@ -21,9 +21,9 @@ fn embedded_and_clarabel_agree_along_a_closed_loop_run() {
         ..problem.limits
     };
     let p_max = grub.params.joint.p_max;
-    let settings = MpcSettings::default();
+    let settings = problem.settings;
     let mut embedded = GrubMpc::new(&model, &weights, &limits, &scaling, &settings).unwrap();
-    let mut reference: Mpc<4, 2, 1, 20, 41, 78, ClarabelQp<41, 78>> = Mpc::with_solver(
+    let mut reference: Mpc<4, 2, 1, 20, 21, 58, ClarabelQp<21, 58>> = Mpc::with_solver(
         &model,
         &weights,
         &limits,

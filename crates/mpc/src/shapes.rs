@@ -7,7 +7,7 @@
 //!
 //! | alias | plant | NX NU NY | N | N_u ≤ | NZ | NM | `Mpc` bytes | of which solver |
 //! |---|---|---|---|---|---|---|---|---|
-//! | [`GrubMpc`] | Grub (paper A), y = q | 4 2 1 | 20 | 20 | 41 | 78 | 106 288 | 63 584 |
+//! | [`GrubMpc`] | Grub (paper A), y = q | 4 2 1 | 20 | 10 | 21 | 58 | 39 984 | 23 840 |
 //! | [`AnkleMpc`] | one CARR muscle (paper B Eq 8), y = length | 2 1 1 | 10 | 10 | 11 | 29 | 12 912 | 8 112 |
 //! | [`JointMpc`] | one King Louie joint (Coupling-Torque MPC), y = q_i | 4 2 1 | 10 | 10 | 21 | 38 | 31 008 | 19 024 |
 //! | [`TinyBenchMpc`] | TinyMPC's benchmark size, y = x | 10 4 10 | 10 | 10 | 40 | 0 | 56 960 | 30 880 |
@@ -15,7 +15,7 @@
 //! Byte counts are `core::mem::size_of` on 64-bit targets (checked by a test); the
 //! solver column is [`ActiveSet::MEMORY_BYTES`], whose formula also holds on 32-bit
 //! targets. Everything is inline: no heap, so a controller can live in a `static`
-//! or on the stack of the control task. Rows: `GrubMpc` has `2·19` rate rows and
+//! or on the stack of the control task. Rows: `GrubMpc` has `2·9` rate rows and
 //! `2·20` soft joint-limit rows, `AnkleMpc` `9` rate and `2·10` soft length rows,
 //! `JointMpc` `2·9` rate and `2·10` soft joint-limit rows; `TinyBenchMpc` has only
 //! the input box (simple bounds), like TinyMPC's benchmark.
@@ -24,8 +24,8 @@ use crate::active_set::ActiveSet;
 use crate::mpc::Mpc;
 
 /// The Grub: 4 states `[q̇, q, p⁺, p⁻]`, 2 inputs `[p⁺_des, p⁻_des]`, output `q`,
-/// `N = 20`.
-pub type GrubMpc = Mpc<4, 2, 1, 20, 41, 78>;
+/// `N = 20`, `N_u ≤ 10` (the shipped stack's control horizon).
+pub type GrubMpc = Mpc<4, 2, 1, 20, 21, 58>;
 /// One CARR muscle (paper B Eq 8): 2 states `[x, ẋ]`, 1 input (V), output `x`,
 /// `N = 10` (paper B's `T`).
 pub type AnkleMpc = Mpc<2, 1, 1, 10, 11, 29>;
@@ -36,7 +36,7 @@ pub type JointMpc = Mpc<4, 2, 1, 10, 21, 38>;
 pub type TinyBenchMpc = Mpc<10, 4, 10, 10, 40, 0>;
 
 /// `size_of::<GrubMpc>()` on 64-bit targets.
-pub const GRUB_MPC_BYTES: usize = 106_288;
+pub const GRUB_MPC_BYTES: usize = 39_984;
 /// `size_of::<AnkleMpc>()` on 64-bit targets.
 pub const ANKLE_MPC_BYTES: usize = 12_912;
 /// `size_of::<JointMpc>()` on 64-bit targets.
@@ -46,7 +46,7 @@ pub const TINY_BENCH_MPC_BYTES: usize = 56_960;
 
 /// The embedded solver's share of each, from [`ActiveSet::MEMORY_BYTES`].
 pub const SOLVER_BYTES: [(&str, usize); 4] = [
-    ("GrubMpc", ActiveSet::<41, 78>::MEMORY_BYTES),
+    ("GrubMpc", ActiveSet::<21, 58>::MEMORY_BYTES),
     ("AnkleMpc", ActiveSet::<11, 29>::MEMORY_BYTES),
     ("JointMpc", ActiveSet::<21, 38>::MEMORY_BYTES),
     ("TinyBenchMpc", ActiveSet::<40, 0>::MEMORY_BYTES),
@@ -59,7 +59,7 @@ mod tests {
 
     #[test]
     fn documented_sizes_match_the_layout() {
-        assert_eq!(size_of::<ActiveSet<41, 78>>(), SOLVER_BYTES[0].1);
+        assert_eq!(size_of::<ActiveSet<21, 58>>(), SOLVER_BYTES[0].1);
         assert_eq!(size_of::<ActiveSet<11, 29>>(), SOLVER_BYTES[1].1);
         assert_eq!(size_of::<ActiveSet<21, 38>>(), SOLVER_BYTES[2].1);
         assert_eq!(size_of::<ActiveSet<40, 0>>(), SOLVER_BYTES[3].1);

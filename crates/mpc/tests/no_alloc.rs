@@ -83,7 +83,10 @@ fn ten_thousand_steps_allocate_nothing() {
             &joint_weights(),
             &joint_limits(),
             &scaling,
-            &settings,
+            &MpcSettings {
+                control_horizon: Some(10),
+                ..settings
+            },
         )
         .unwrap(),
     );

@@ -25,7 +25,7 @@ use softctl_adapt::pid::IsaGains;
 use softctl_adapt::regressor::GRUB_PARAMS;
 use softctl_adapt::stacks::grub::{
     model_with_inertia, GrubMpcSettings, GrubMpcStack, GrubPidSettings, GrubPidStack, GrubStatus,
-    InertiaEstimateSettings, BASE_PRESSURE,
+    InertiaEstimateSettings, BASE_PRESSURE, CONTROL_HORIZON,
 };
 use softctl_adapt::Telemetry;
 use softctl_plant::grub::{Grub, GrubParams, PAPER_PAYLOAD_KG};
@@ -228,13 +228,13 @@ fn mpc_settings(
                 }
             }
             if let Some(n) = m.control_horizon {
-                if !(1..=20).contains(&n) {
+                if !(1..=CONTROL_HORIZON).contains(&n) {
                     return Err(FieldError::new(
                         "controller.mpc.control_horizon",
-                        format!("must be 1–20, got {n}"),
+                        format!("must be 1–{CONTROL_HORIZON}, got {n}"),
                     ));
                 }
-                s.control_horizon = Some(n);
+                s.control_horizon = n;
             }
             s.max_iter = super::max_iter(m, s.max_iter)?;
             unused(
