@@ -46,6 +46,17 @@ static long long now_ns(void) {
     return (long long)t.tv_sec * 1000000000LL + t.tv_nsec;
 }
 
+/* Writes one step's f, lb, ub, bl, bu (the file's order) into DAQP's layout: the
+ * simple bounds first, then the general rows. */
+static void write_step(int n, int m, const double *s, double *f, double *bupper,
+                       double *blower) {
+    memcpy(f, s, n * sizeof(double));
+    memcpy(blower, s + n, n * sizeof(double));
+    memcpy(bupper, s + 2 * n, n * sizeof(double));
+    memcpy(blower + n, s + 3 * n, m * sizeof(double));
+    memcpy(bupper + n, s + 3 * n + m, m * sizeof(double));
+}
+
 /* One pass: set up on the first step's data, then every step's update + solve. */
 static void run(int n, int m, int steps, double *h, double *a, const double *data,
                 double *f, double *bupper, double *blower, int *sense) {
@@ -74,13 +85,8 @@ static void run(int n, int m, int steps, double *h, double *a, const double *dat
     res.lam = lam;
 
     for (int k = 0; k < steps; k++) {
-        const double *s = data + (size_t)k * (3 * n + 2 * m);
         /* The application writes the step's data where the problem points ... */
-        memcpy(f, s, n * sizeof(double));
-        memcpy(blower, s + n, n * sizeof(double));
-        memcpy(bupper, s + 2 * n, n * sizeof(double));
-        memcpy(blower + n, s + 3 * n, m * sizeof(double));
-        memcpy(bupper + n, s + 3 * n + m, m * sizeof(double));
+        write_step(n, m, data + (size_t)k * (3 * n + 2 * m), f, bupper, blower);
         /* ... and DAQP's per-step work is timed: the LDP's v and d, then the solve. */
         long long t0 = now_ns();
         int flag = daqp_update_ldp(DAQP_UPDATE_v + DAQP_UPDATE_d, &work, &qp);
@@ -121,13 +127,8 @@ int main(int argc, char **argv) {
     double *bupper = malloc((n + m) * sizeof(double));
     double *blower = malloc((n + m) * sizeof(double));
     int *sense = calloc(n + m, sizeof(int));
-    const double *first = data;
     for (int pass = 0; pass < passes; pass++) {
-        memcpy(f, first, n * sizeof(double));
-        memcpy(blower, first + n, n * sizeof(double));
-        memcpy(bupper, first + 2 * n, n * sizeof(double));
-        memcpy(blower + n, first + 3 * n, m * sizeof(double));
-        memcpy(bupper + n, first + 3 * n + m, m * sizeof(double));
+        write_step(n, m, data, f, bupper, blower); /* the setup's data: the first step */
         run(n, m, steps, h, a, data, f, bupper, blower, sense);
     }
     return 0;

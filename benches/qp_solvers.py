@@ -268,9 +268,6 @@ def main():
         except ImportError as e:
             print(f"| {name} | not installed ({e.name}) | | | |")
             continue
-        except (OSError, RuntimeError, subprocess.CalledProcessError) as e:
-            print(f"| {name} | not available ({e}) | | | |")
-            continue
         ok = np.all(np.isfinite(moves), axis=1)
         dev = np.max(np.abs(moves[ok] - ref[ok])) / (P_MAX / 1000.0) if ok.any() else np.nan
         med, p99 = stats(own)

@@ -201,35 +201,28 @@ pub fn fitness<const M: usize>(params: &[f64; 3], recording: &Recording<M>) -> f
 const LANES: usize = 4;
 
 /// [`fitness`] of each particle in `params` into `out` (the same values to the bit),
-/// [`LANES`] particles at a time side by side (a shorter chunk two or one at a time).
+/// [`LANES`] particles at a time side by side (a shorter chunk two, then one at a time).
 fn fitness_chunk<const M: usize>(params: &[[f64; 3]], recording: &Recording<M>, out: &mut [f64]) {
     let model = |p: &[f64; 3]| Discrete2::new(&PamLinear::from_array(*p), recording.dt);
-    let mut rest = params;
-    let mut out = out;
-    while !rest.is_empty() {
-        let k = if rest.len() >= LANES {
-            LANES
-        } else {
-            rest.len().min(2)
-        };
-        let (now, later) = rest.split_at(k);
-        let (o, o_later) = core::mem::take(&mut out).split_at_mut(k);
+    for (now, o) in params.chunks(LANES).zip(out.chunks_mut(LANES)) {
         match now {
             [p, q, r, s] => {
                 let models = [model(p), model(q), model(r), model(s)];
                 o.copy_from_slice(&Discrete2::rmse_sums(&models, &recording.muscles));
             }
-            [p, q] => {
-                let models = [model(p), model(q)];
-                o.copy_from_slice(&Discrete2::rmse_sums(&models, &recording.muscles));
+            [p, q, rest @ ..] => {
+                let pair = Discrete2::rmse_sums(&[model(p), model(q)], &recording.muscles);
+                o[..2].copy_from_slice(&pair);
+                for (p, f) in rest.iter().zip(&mut o[2..]) {
+                    *f = fitness(p, recording);
+                }
             }
             _ => {
                 for (p, f) in now.iter().zip(o) {
-                    *f = Discrete2::rmse_sums(&[model(p)], &recording.muscles)[0];
+                    *f = fitness(p, recording);
                 }
             }
         }
-        (rest, out) = (later, o_later);
     }
 }
 
