@@ -15,7 +15,11 @@ use softctl_plant::units::rad_to_deg;
 use softctl_plant::{simulate_hold, ContinuousAffine, Plant};
 
 mod adapt;
-mod mpc;
+// Public (hidden) for its integration test (`tests/padding.rs`): the padded engine
+// against the shipped controllers, without compiling this crate a second time as a
+// unit-test harness.
+#[doc(hidden)]
+pub mod mpc;
 mod pso;
 
 /// softctl's exceptions, one family: `Error`, with `InputError` (also a `ValueError`:
