@@ -59,15 +59,15 @@ firmware: firmware-tools
 	cargo test -p softctl-tests --test firmware -- --nocapture
 
 # Builds the softctl wheel into a local virtual environment and runs pytest. The wheel
-# is built with the test profile (optimised, debug assertions on), whose dependencies
-# `rust-tests` has mostly built already (the README shows the release build).
+# is the dev profile's (optimised, debug assertions on), whose dependencies `rust-tests`
+# has mostly built already (the README shows the release build).
 python-tests:
 	@if [ -f crates/py/pyproject.toml ]; then \
 	  set -e; \
 	  [ -x $(VENV)/bin/python ] || python3 -m venv $(VENV); \
 	  $(VENV)/bin/python -m pip install --quiet --upgrade pip; \
 	  $(VENV)/bin/python -m pip install --quiet maturin numpy pytest mcap jsonschema mypy "ray[tune]>=2.9"; \
-	  $(VENV)/bin/maturin build --profile test --manifest-path crates/py/Cargo.toml --out target/wheels --quiet; \
+	  $(VENV)/bin/maturin build --manifest-path crates/py/Cargo.toml --out target/wheels --quiet; \
 	  $(VENV)/bin/python -m pip install --quiet --force-reinstall --no-deps target/wheels/softctl-*.whl; \
 	  $(VENV)/bin/python -m mypy.stubtest softctl; \
 	  $(VENV)/bin/python -m pytest -q tests/python; \

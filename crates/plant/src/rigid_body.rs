@@ -79,6 +79,20 @@ pub fn axis_angle(axis: &Vector3<f64>, angle: f64) -> Matrix3<f64> {
     Matrix3::identity() + k * s + k * k * (1.0 - c)
 }
 
+/// `rotation · axis_angle(ẑ, angle)` with the products by the exact zeros and ones of
+/// a rotation about z left out: 12 products instead of about 80, and every entry the
+/// same number (`1 − (1 − cos)` is what Rodrigues' formula gives on the diagonal).
+fn about_z(rotation: &Matrix3<f64>, angle: f64) -> Matrix3<f64> {
+    let (s, c) = libm::sincos(angle);
+    let cc = 1.0 - (1.0 - c);
+    let (x, y) = (rotation.column(0), rotation.column(1));
+    Matrix3::from_columns(&[
+        x * cc + y * s,
+        x * -s + y * cc,
+        rotation.column(2).into_owned(),
+    ])
+}
+
 /// A serial chain of `N` revolute joints in a uniform gravity field.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SerialChain<const N: usize> {
@@ -102,7 +116,12 @@ pub struct ChainPoses<const N: usize> {
 impl<const N: usize> SerialChain<N> {
     /// Orientation of link `i` relative to link `i − 1`.
     fn local_rotation(&self, i: usize, q: f64) -> Matrix3<f64> {
-        self.joints[i].rotation * axis_angle(&self.joints[i].axis, q)
+        let joint = &self.joints[i];
+        if joint.axis == Vector3::z() {
+            about_z(&joint.rotation, q)
+        } else {
+            joint.rotation * axis_angle(&joint.axis, q)
+        }
     }
 
     /// Every link's orientation relative to its parent at `q`.
@@ -343,5 +362,32 @@ impl<const N: usize> SerialChain<N> {
         let bias = self.inverse_dynamics_with(&local, qd, &SVector::zeros(), true);
         let chol = self.mass_matrix_with(&self.poses_with(&local)).cholesky()?;
         Some(chol.solve(&(tau - bias)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The rotation about z without its zero products is the general product to the
+    /// bit (as numbers: a zero may differ in sign only), over a sweep of angles and a
+    /// tilted joint frame.
+    #[test]
+    fn rotation_about_z_is_the_general_product() {
+        let frames = [
+            Matrix3::identity(),
+            axis_angle(&Vector3::x(), core::f64::consts::FRAC_PI_2),
+            axis_angle(&Vector3::new(0.48, -0.6, 0.64), 0.7),
+        ];
+        for f in &frames {
+            for k in -400..=400 {
+                let angle = k as f64 * 0.0123 + 1e-9 * (k % 7) as f64;
+                let fast = about_z(f, angle);
+                let general = f * axis_angle(&Vector3::z(), angle);
+                for (a, b) in fast.iter().zip(general.iter()) {
+                    assert!(a == b, "angle {angle}: {a:e} vs {b:e}");
+                }
+            }
+        }
     }
 }
