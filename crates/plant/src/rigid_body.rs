@@ -80,7 +80,7 @@ pub fn axis_angle(axis: &Vector3<f64>, angle: f64) -> Matrix3<f64> {
 }
 
 /// `rotation · axis_angle(ẑ, angle)` with the products by the exact zeros and ones of
-/// a rotation about z left out: 12 products instead of about 80, and every entry the
+/// a rotation about z left out: 12 products instead of about 70, and every entry the
 /// same number (`1 − (1 − cos)` is what Rodrigues' formula gives on the diagonal).
 fn about_z(rotation: &Matrix3<f64>, angle: f64) -> Matrix3<f64> {
     let (s, c) = libm::sincos(angle);

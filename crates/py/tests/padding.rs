@@ -3,9 +3,7 @@
 
 use _softctl::mpc::{build, Problem, Signal};
 use nalgebra::{SMatrix, SVector};
-use softctl_mpc::AnkleMpc;
-use softctl_mpc::GrubMpc;
-use softctl_mpc::{Limits, LinearModel, MpcSettings, Preview, Scaling, Weights};
+use softctl_mpc::{AnkleMpc, GrubMpc, Limits, LinearModel, MpcSettings, Preview, Scaling, Weights};
 use softctl_plant::grub::Grub;
 use softctl_plant::{linearize, zoh};
 
