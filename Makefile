@@ -6,6 +6,10 @@
 EMBEDDED_TARGET ?= thumbv7em-none-eabihf
 NOSTD_CRATES := -p softctl-plant -p softctl-mpc -p softctl-adapt
 VENV ?= .venv
+# Every build here starts from nothing on CI, where incremental compilation's caches
+# only cost time (about 15 % of the workspace crates' build); the wheel's build must see
+# the same setting as the test build to reuse its artifacts.
+export CARGO_INCREMENTAL ?= 0
 
 run:
 	cargo run --release
