@@ -1,7 +1,7 @@
 # softctl — the two commands of the README.
 #   make run    the main job: a closed-loop run on the built-in default scenario
-#   make test   every test: fmt, clippy, Rust tests, the no_std build, the Python wheel
-.PHONY: run test rust-tests lint nostd python-tests bench bench-python firmware firmware-tools soak
+#   make test   every test: fmt, clippy, Rust tests, rustdoc, the no_std build, the Python wheel
+.PHONY: run test fmt rust-tests docs lint nostd python-tests bench bench-python firmware firmware-tools soak
 
 EMBEDDED_TARGET ?= thumbv7em-none-eabihf
 NOSTD_CRATES := -p softctl-plant -p softctl-mpc -p softctl-adapt
@@ -14,16 +14,36 @@ export CARGO_INCREMENTAL ?= 0
 run:
 	cargo run --release
 
-test: lint firmware-tools rust-tests nostd python-tests
+test: fmt firmware-tools rust-tests docs nostd python-tests
 
-lint:
+# Clippy's lints run inside the test build: clippy-driver compiles the workspace's own
+# crates (the mechanism `cargo clippy` itself uses, there for a check-only build), with
+# every warning an error. So `make test` compiles the dependencies once, for the tests,
+# where a separate `cargo clippy` would compile all of them a second time (3.5 min of a
+# clean run). `--all-targets` lints and builds the benchmarks and examples too.
+CLIPPY_DRIVER := $(shell rustc --print sysroot 2>/dev/null)/bin/clippy-driver
+LINTED := RUSTC_WORKSPACE_WRAPPER="$(CLIPPY_DRIVER)" \
+	CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
+
+fmt:
 	cargo fmt --all --check
-	cargo clippy --workspace --all-targets --all-features -- -D warnings
-	RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --all-features
 	cargo fmt --manifest-path tests/firmware/Cargo.toml --all --check
 
+# The same lints as a stand-alone pass (what `rust-tests` runs inside its build), and
+# the whole workspace's rustdoc.
+lint: fmt
+	cargo clippy --workspace --all-targets --all-features -- -D warnings
+	RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --all-features
+
 rust-tests:
-	cargo test --workspace --all-features
+	@test -x "$(CLIPPY_DRIVER)" || { echo "clippy-driver not found: rustup component add clippy"; exit 1; }
+	$(LINTED) cargo test --workspace --all-features --all-targets --no-run
+	$(LINTED) cargo test --workspace --all-features
+
+# Broken links and malformed docs in the library crates' API (rustdoc -D warnings).
+docs:
+	RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --all-features \
+	  -p softctl-plant -p softctl-mpc -p softctl-adapt
 
 # plant, mpc and adapt must build without std and without alloc. Prove it on a
 # microcontroller target; where that target cannot be installed, say so and build
@@ -63,15 +83,16 @@ firmware: firmware-tools
 	cargo test -p softctl-tests --test firmware -- --nocapture
 
 # Builds the softctl wheel into a local virtual environment and runs pytest. The wheel
-# is the dev profile's (optimised, debug assertions on), whose dependencies `rust-tests`
-# has mostly built already (the README shows the release build).
+# is the dev profile's (optimised, debug assertions on), built like `rust-tests` builds
+# (the same features, the same linting compiler), so it reuses that build's artifacts and
+# compiles only the bindings (the README shows the release build).
 python-tests:
 	@if [ -f crates/py/pyproject.toml ]; then \
 	  set -e; \
 	  [ -x $(VENV)/bin/python ] || python3 -m venv $(VENV); \
 	  $(VENV)/bin/python -m pip install --quiet --upgrade pip; \
 	  $(VENV)/bin/python -m pip install --quiet maturin numpy pytest mcap jsonschema mypy "ray[tune]>=2.9"; \
-	  $(VENV)/bin/maturin build --manifest-path crates/py/Cargo.toml --out target/wheels --quiet; \
+	  $(LINTED) $(VENV)/bin/maturin build --manifest-path crates/py/Cargo.toml --out target/wheels --quiet; \
 	  $(VENV)/bin/python -m pip install --quiet --force-reinstall --no-deps target/wheels/softctl-*.whl; \
 	  $(VENV)/bin/python -m mypy.stubtest softctl; \
 	  $(VENV)/bin/python -m pytest -q tests/python; \

@@ -239,6 +239,11 @@ fn build(cpu: &Cpu, bins: &[&str], data: &Path) -> Vec<PathBuf> {
         .env_remove("CARGO_ENCODED_RUSTFLAGS")
         .env_remove("CARGO_BUILD_TARGET")
         .env_remove("CARGO_MAKEFLAGS")
+        // `make test` compiles the workspace with clippy-driver; the images are built by
+        // rustc itself (clippy-driver turns MIR optimisations off, which would change
+        // the instruction counts this test reports).
+        .env_remove("RUSTC_WORKSPACE_WRAPPER")
+        .env_remove("CLIPPY_ARGS")
         .env(
             "RUSTFLAGS",
             format!("-C link-arg=-Tlink.x -C target-cpu={}", cpu.target_cpu),
