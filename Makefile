@@ -20,7 +20,9 @@ test: fmt firmware-tools rust-tests docs nostd python-tests
 # crates (the mechanism `cargo clippy` itself uses, there for a check-only build), with
 # every warning an error. So `make test` compiles the dependencies once, for the tests,
 # where a separate `cargo clippy` would compile all of them a second time (3.5 min of a
-# clean run). `--all-targets` lints and builds the benchmarks and examples too.
+# clean run). The first build adds the benchmarks (`--all-targets` would also compile
+# the Python module as a unit-test harness it does not have); the test run then builds
+# the examples, linted the same way.
 CLIPPY_DRIVER := $(shell rustc --print sysroot 2>/dev/null)/bin/clippy-driver
 LINTED := RUSTC_WORKSPACE_WRAPPER="$(CLIPPY_DRIVER)" \
 	CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
@@ -37,7 +39,7 @@ lint: fmt
 
 rust-tests:
 	@test -x "$(CLIPPY_DRIVER)" || { echo "clippy-driver not found: rustup component add clippy"; exit 1; }
-	$(LINTED) cargo test --workspace --all-features --all-targets --no-run
+	$(LINTED) cargo test --workspace --all-features --tests --benches --no-run
 	$(LINTED) cargo test --workspace --all-features
 
 # Broken links and malformed docs in the library crates' API (rustdoc -D warnings).
