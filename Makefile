@@ -1,7 +1,7 @@
 # softctl — the two commands of the README.
 #   make run    the main job: a closed-loop run on the built-in default scenario
 #   make test   every test: fmt, clippy, Rust tests, rustdoc, the no_std build, the Python wheel
-.PHONY: run test fmt rust-tests docs lint nostd python-tests bench bench-python firmware firmware-tools soak
+.PHONY: run test fmt clippy-driver rust-tests docs lint nostd python-tests bench bench-python firmware firmware-tools soak
 
 EMBEDDED_TARGET ?= thumbv7em-none-eabihf
 NOSTD_CRATES := -p softctl-plant -p softctl-mpc -p softctl-adapt
@@ -26,6 +26,11 @@ test: fmt firmware-tools rust-tests docs nostd python-tests
 CLIPPY_DRIVER := $(shell rustc --print sysroot 2>/dev/null)/bin/clippy-driver
 LINTED := RUSTC_WORKSPACE_WRAPPER="$(CLIPPY_DRIVER)" \
 	CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__"
+RUSTDOC := RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --all-features
+
+# The builds that compile with $(LINTED) need rustup's clippy component.
+clippy-driver:
+	@test -x "$(CLIPPY_DRIVER)" || { echo "clippy-driver not found: rustup component add clippy"; exit 1; }
 
 fmt:
 	cargo fmt --all --check
@@ -35,17 +40,15 @@ fmt:
 # the whole workspace's rustdoc.
 lint: fmt
 	cargo clippy --workspace --all-targets --all-features -- -D warnings
-	RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --all-features
+	$(RUSTDOC) --workspace
 
-rust-tests:
-	@test -x "$(CLIPPY_DRIVER)" || { echo "clippy-driver not found: rustup component add clippy"; exit 1; }
+rust-tests: clippy-driver
 	$(LINTED) cargo test --workspace --all-features --tests --benches --no-run
 	$(LINTED) cargo test --workspace --all-features
 
 # Broken links and malformed docs in the library crates' API (rustdoc -D warnings).
 docs:
-	RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --all-features \
-	  -p softctl-plant -p softctl-mpc -p softctl-adapt
+	$(RUSTDOC) -p softctl-plant -p softctl-mpc -p softctl-adapt
 
 # plant, mpc and adapt must build without std and without alloc. Prove it on a
 # microcontroller target; where that target cannot be installed, say so and build
@@ -87,8 +90,8 @@ firmware: firmware-tools
 # Builds the softctl wheel into a local virtual environment and runs pytest. The wheel
 # is the dev profile's (optimised, debug assertions on), built like `rust-tests` builds
 # (the same features, the same linting compiler), so it reuses that build's artifacts and
-# compiles only the bindings (the README shows the release build).
-python-tests:
+# compiles only pyo3 and the bindings (the README shows the release build).
+python-tests: clippy-driver
 	@if [ -f crates/py/pyproject.toml ]; then \
 	  set -e; \
 	  [ -x $(VENV)/bin/python ] || python3 -m venv $(VENV); \
