@@ -85,22 +85,16 @@ pub struct ActiveSet<const NZ: usize, const NM: usize> {
     /// Norms of the rows of `A R⁻¹` (0 marks an all-zero row, which is skipped;
     /// `UNBUILT` a row not built since the setup).
     mn: [f64; NM],
-    /// Lower and upper bounds of the least-distance problem, simple rows.
-    lo_s: [f64; NZ],
-    hi_s: [f64; NZ],
-    /// Lower and upper bounds of the least-distance problem, general rows.
-    lo_g: [f64; NM],
-    hi_g: [f64; NM],
     /// `v = R⁻ᵀ f` (scaled objective).
     v: [f64; NZ],
-    /// `R⁻¹ v`: the unnormalised shift of the simple rows' bounds.
-    shift_s: [f64; NZ],
     /// The least-distance iterate `w`.
     w: [f64; NZ],
     /// Working set: constraint ids (`< NZ` simple bound, `≥ NZ` general row `id − NZ`).
     ws: [usize; NZ],
     /// Per working-set slot: the upper side is active.
     upper: [bool; NZ],
+    /// Per working-set slot: the least-distance bound of its active side.
+    bnd: [f64; NZ],
     n_active: usize,
     /// Membership flags, simple rows.
     in_ws_s: [bool; NZ],
@@ -126,8 +120,7 @@ pub struct ActiveSet<const NZ: usize, const NM: usize> {
     /// Multipliers of the simple bounds and of the general rows (QP convention).
     y_s: [f64; NZ],
     y_g: [f64; NM],
-    /// Scratch for the general-row scaling and the setup-time refactorisation.
-    scratch_g: [f64; NM],
+    /// Scratch for the setup-time refactorisation.
     scratch_ids: [usize; NZ],
     /// Support of each general row of `A`: `[lo, gap_lo, gap_hi, hi]`, its nonzeros
     /// lie in `lo..gap_lo` and `gap_hi..hi` (the longest interior run of zeros cut
@@ -137,11 +130,11 @@ pub struct ActiveSet<const NZ: usize, const NM: usize> {
 
 impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     /// `core::mem::size_of::<ActiveSet<NZ, NM>>()`, spelled out (checked by a test):
-    /// `8·(2·NZ² + NM·NZ + 14·NZ + 5·NM + 1)` bytes of floats (`R⁻¹` with the
+    /// `8·(2·NZ² + NM·NZ + 12·NZ + 2·NM + 1)` bytes of floats (`R⁻¹` with the
     /// Cholesky factor, `A R⁻¹`, the working-set factor and the vectors), `(2·NZ + 4·NM + 4)` words of indices, the
     /// 32-byte settings and `2·NZ + NM + 1` flag bytes, rounded up to 8.
     pub const MEMORY_BYTES: usize = {
-        let floats = 2 * NZ * NZ + NM * NZ + 14 * NZ + 5 * NM + 1;
+        let floats = 2 * NZ * NZ + NM * NZ + 12 * NZ + 2 * NM + 1;
         let words = 2 * NZ + 4 * NM + 4;
         let settings = 32;
         let flags = 2 * NZ + NM + 1;
@@ -161,15 +154,11 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             rn: [0.0; NZ],
             ms: [[0.0; NZ]; NM],
             mn: [0.0; NM],
-            lo_s: [0.0; NZ],
-            hi_s: [0.0; NZ],
-            lo_g: [0.0; NM],
-            hi_g: [0.0; NM],
             v: [0.0; NZ],
-            shift_s: [0.0; NZ],
             w: [0.0; NZ],
             ws: [0; NZ],
             upper: [false; NZ],
+            bnd: [0.0; NZ],
             n_active: 0,
             in_ws_s: [false; NZ],
             in_ws_g: [false; NM],
@@ -184,7 +173,6 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             z: [0.0; NZ],
             y_s: [0.0; NZ],
             y_g: [0.0; NM],
-            scratch_g: [0.0; NM],
             scratch_ids: [0; NZ],
             support: [[0; 4]; NM],
         }
@@ -256,7 +244,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         let a = &qp.a[g];
         for i in (lo..glo).chain(ghi..hi) {
             if a[i] != 0.0 {
-                self.ensure_rinv(qp, i);
+                self.ensure_rinv(i);
             }
         }
         let row = &mut self.ms[g];
@@ -293,25 +281,12 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         }
     }
 
-    /// Builds row `i` of `R⁻¹` unless it was built since the last setup, and gives it
-    /// its bounds (from `shift_s`; during a setup they are provisional, and the next
-    /// solve sets them for every built row).
+    /// Builds row `i` of `R⁻¹` unless it was built since the last setup.
     #[inline]
-    fn ensure_rinv(&mut self, qp: &DenseQp<NZ, NM>, i: usize) {
+    fn ensure_rinv(&mut self, i: usize) {
         if self.rn[i] == UNBUILT {
             self.build_rinv(i);
-            self.set_simple_bounds(qp, i);
         }
-    }
-
-    /// The least-distance bounds of simple row `i` (built) from the QP's bounds and
-    /// the shift `(R⁻¹ v)_i` in `shift_s`.
-    #[inline]
-    fn set_simple_bounds(&mut self, qp: &DenseQp<NZ, NM>, i: usize) {
-        let nrm = self.rn[i];
-        let shift = self.shift_s[i] / nrm;
-        self.lo_s[i] = qp.lb[i] / nrm + shift;
-        self.hi_s[i] = qp.ub[i] / nrm + shift;
     }
 
     /// `x ← R⁻¹ x`: with every row of `R⁻¹` built, one dot product per entry;
@@ -351,16 +326,6 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         }
     }
 
-    /// The least-distance bounds of general row `g` (built) from the QP's bounds and
-    /// the shift `A_g R⁻¹ v` in `scratch_g`: `lo = bl / ‖row‖ + shift / ‖row‖`.
-    #[inline]
-    fn set_row_bounds(&mut self, qp: &DenseQp<NZ, NM>, g: usize) {
-        let nrm = self.mn[g];
-        let shift = self.scratch_g[g] / nrm;
-        self.lo_g[g] = qp.bl[g] / nrm + shift;
-        self.hi_g[g] = qp.bu[g] / nrm + shift;
-    }
-
     #[inline]
     fn rows_dot(&self, a: usize, b: usize) -> f64 {
         let n = self.n;
@@ -375,14 +340,18 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         }
     }
 
+    /// The least-distance bound of row `c` (built) on the given side, for the current
+    /// `v`: a QP bound `b` on `a·z`, `z = R⁻¹ (w − v)`, is `m·w ≤ b / ‖a R⁻¹‖ + m·v` for
+    /// the normalised row `m = a R⁻¹ / ‖a R⁻¹‖` (the same for `≥`).
     #[inline]
-    fn bound(&self, c: usize, upper: bool) -> f64 {
-        match (c < NZ, upper) {
-            (true, true) => self.hi_s[c],
-            (true, false) => self.lo_s[c],
-            (false, true) => self.hi_g[c - NZ],
-            (false, false) => self.lo_g[c - NZ],
-        }
+    fn ldp_bound(&self, qp: &DenseQp<NZ, NM>, c: usize, upper: bool) -> f64 {
+        let (b, nrm) = if c < NZ {
+            (if upper { qp.ub[c] } else { qp.lb[c] }, self.rn[c])
+        } else {
+            let g = c - NZ;
+            (if upper { qp.bu[g] } else { qp.bl[g] }, self.mn[g])
+        };
+        b / nrm + self.row_dot(c, &self.v)
     }
 
     fn set_flag(&mut self, c: usize, on: bool) {
@@ -438,10 +407,11 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     /// direction `p` of `[M_W; m_c]ᵀ` (oriented to increase the dual objective) until a
     /// multiplier reaches zero, drops that row, and tries again. `false` when nothing
     /// blocks the singular step: the constraints are inconsistent.
-    fn add(&mut self, c: usize, upper: bool) -> bool {
+    fn add(&mut self, qp: &DenseQp<NZ, NM>, c: usize, upper: bool) -> bool {
         let mut lam_c = 0.0;
         loop {
             if self.try_append(c, upper, lam_c) {
+                self.bnd[self.n_active - 1] = self.ldp_bound(qp, c, upper);
                 return true;
             }
             // srow holds c's factor row; p = −L⁻ᵀ srow on W, 1 on c, times the side.
@@ -495,6 +465,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             self.dg[i] = self.dg[i + 1];
             self.ws[i] = self.ws[i + 1];
             self.upper[i] = self.upper[i + 1];
+            self.bnd[i] = self.bnd[i + 1];
             self.lam[i] = self.lam[i + 1];
         }
         let t_len = k - 1 - r;
@@ -521,8 +492,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     fn compute_csp(&mut self) {
         let k = self.n_active;
         for i in self.reuse..k {
-            self.fwd[i] =
-                -self.bound(self.ws[i], self.upper[i]) - dot(&self.l[i][..i], &self.fwd[..i]);
+            self.fwd[i] = -self.bnd[i] - dot(&self.l[i][..i], &self.fwd[..i]);
         }
         self.reuse = k;
         for i in 0..k {
@@ -580,77 +550,62 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         }
     }
 
-    /// The most violated row not in `W`, by more than `primal_tol`.
+    /// The most violated row not in `W`, by more than `primal_tol`, at the primal point
+    /// `z = R⁻¹ (w − v)` of the current `w` (left in `z`).
     ///
-    /// `R⁻¹ w` comes from one back substitution with `Lcᵀ`: a simple row's value is
-    /// `(R⁻¹ w)_i / ‖row i‖` and a general row's `M_g w = A_g (R⁻¹ w) / ‖A_g R⁻¹‖`: `A` is sparse (rate
-    /// rows have two entries) where `M` is dense, so this is cheaper than `M w`.
-    ///
-    /// A row of `R⁻¹` or `A R⁻¹` not built yet is tested in the QP's units first,
-    /// `lb ≤ (R⁻¹ w − R⁻¹ v)_i ≤ ub` or `bl ≤ A_g (R⁻¹ w) − A_g R⁻¹ v ≤ bu`, and built
-    /// (with its bounds) only when that fails, so rows that stay satisfied are never
-    /// built.
+    /// The rows are tested in the QP's own units, `lb ≤ z ≤ ub` and `bl ≤ A z ≤ bu`
+    /// with `A` sparse (rate rows have two entries), and only a violated row is
+    /// normalised: its violation in the least-distance problem is the QP's divided by
+    /// the row's norm (`m·w − hi = (a·z − b) / ‖a R⁻¹‖`), so it is the same test as
+    /// `M w ≤ hi` at the cost of `A z` instead of `M w`. A row of `R⁻¹` or `A R⁻¹` is
+    /// built the first time it is violated after a setup; rows that stay satisfied
+    /// never are.
     fn most_violated(&mut self, qp: &DenseQp<NZ, NM>) -> Option<(usize, bool)> {
-        let n = self.n;
-        let mut worst = -self.settings.primal_tol;
+        self.primal_solution();
+        let mut worst = self.settings.primal_tol;
         let mut pick = None;
-        // u = R⁻¹ w; with every row of `R⁻¹` built, `m_i·w` directly and
-        // `u_i = ‖row i‖ · m_i·w` (no division).
-        let full = self.phase == 2;
-        let mut u = self.w;
-        if !full {
-            self.r_inv(&mut u);
-        }
-        for i in 0..n {
-            let val = if full {
-                let val = self.row_dot(i, &self.w);
-                u[i] = self.rn[i] * val;
-                val
+        for i in 0..self.n {
+            let zi = self.z[i];
+            let (excess, up) = if zi > qp.ub[i] {
+                (zi - qp.ub[i], true)
+            } else if zi < qp.lb[i] {
+                (qp.lb[i] - zi, false)
             } else {
-                u[i] / self.rn[i]
+                continue;
             };
             if self.in_ws_s[i] {
                 continue;
             }
-            if self.rn[i] == UNBUILT {
-                let d = u[i] - self.shift_s[i];
-                if !(d > qp.ub[i] || d < qp.lb[i]) {
-                    continue;
-                }
-                self.ensure_rinv(qp, i);
-            }
-            let val = if full { val } else { u[i] / self.rn[i] };
-            if self.hi_s[i] - val < worst {
-                worst = self.hi_s[i] - val;
-                pick = Some((i, true));
-            } else if val - self.lo_s[i] < worst {
-                worst = val - self.lo_s[i];
-                pick = Some((i, false));
+            self.ensure_rinv(i);
+            let viol = excess / self.rn[i];
+            if viol > worst {
+                worst = viol;
+                pick = Some((i, up));
             }
         }
         for g in 0..self.m {
-            if self.in_ws_g[g] || self.mn[g] == 0.0 {
+            if self.mn[g] == 0.0 {
                 continue;
             }
-            let raw = self.a_dot(&qp.a, g, &u);
-            if self.mn[g] == UNBUILT {
-                let d = raw - self.scratch_g[g];
-                if !(d > qp.bu[g] || d < qp.bl[g]) {
-                    continue;
-                }
-                self.build_row(qp, g);
-                if self.mn[g] == 0.0 {
-                    continue;
-                }
-                self.set_row_bounds(qp, g);
+            let az = self.a_dot(&qp.a, g, &self.z);
+            let (excess, up) = if az > qp.bu[g] {
+                (az - qp.bu[g], true)
+            } else if az < qp.bl[g] {
+                (qp.bl[g] - az, false)
+            } else {
+                continue;
+            };
+            if self.in_ws_g[g] {
+                continue;
             }
-            let val = raw / self.mn[g];
-            if self.hi_g[g] - val < worst {
-                worst = self.hi_g[g] - val;
-                pick = Some((g + NZ, true));
-            } else if val - self.lo_g[g] < worst {
-                worst = val - self.lo_g[g];
-                pick = Some((g + NZ, false));
+            self.ensure_row(qp, g);
+            if self.mn[g] == 0.0 {
+                continue;
+            }
+            let viol = excess / self.mn[g];
+            if viol > worst {
+                worst = viol;
+                pick = Some((g + NZ, up));
             }
         }
         pick
@@ -891,7 +846,7 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
                 }
                 self.ensure_row(qp, c - NZ);
             } else {
-                self.ensure_rinv(qp, c);
+                self.ensure_rinv(c);
             }
             // Rows that became dependent under the new matrices are left out.
             self.try_append(c, up, 0.0);
@@ -904,14 +859,14 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
         if n == 0 {
             return SolveInfo::default();
         }
-        // v = R⁻ᵀ f·s (Lc v = f·s), and the shifts u = R⁻¹ v (Lcᵀ u = v); rows of
-        // `R⁻¹` not built yet get their bounds when they are (in `most_violated`).
+        // v = R⁻ᵀ f·s (Lc v = f·s). Only the working set's rows need their bounds in
+        // the least-distance problem; every other row is tested in the QP's units.
         for i in 0..n {
             self.v[i] = qp.f[i] * self.obj_scale;
         }
         if self.phase == 1 {
             for i in 0..n {
-                self.ensure_rinv(qp, i);
+                self.ensure_rinv(i);
             }
         }
         self.phase = (self.phase + 1).min(2);
@@ -919,29 +874,11 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
         self.r_inv_t(&mut v);
         self.v = v;
         let mut consistent = true;
-        let mut u = self.v;
-        self.r_inv(&mut u);
-        self.shift_s[..n].copy_from_slice(&u[..n]);
         for i in 0..n {
-            if self.rn[i] != UNBUILT {
-                self.set_simple_bounds(qp, i);
-            }
             consistent &= qp.lb[i] <= qp.ub[i];
         }
-        // `scratch_g` keeps the unnormalised shift `A_g R⁻¹ v`; rows not built yet get
-        // their bounds when they are (in `most_violated`).
         for g in 0..m {
-            self.scratch_g[g] = if self.mn[g] != 0.0 {
-                self.a_dot(&qp.a, g, &u)
-            } else {
-                0.0
-            };
-        }
-        for g in 0..m {
-            let nrm = self.mn[g];
-            if nrm > 0.0 {
-                self.set_row_bounds(qp, g);
-            } else if nrm == 0.0 {
+            if self.mn[g] == 0.0 {
                 consistent &= qp.bl[g] <= 0.0 && qp.bu[g] >= 0.0;
             }
             consistent &= qp.bl[g] <= qp.bu[g];
@@ -949,6 +886,9 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
         // Start from λ = 0 on the previous working set (or an empty one).
         if !self.settings.warm_start {
             self.reset();
+        }
+        for i in 0..self.n_active {
+            self.bnd[i] = self.ldp_bound(qp, self.ws[i], self.upper[i]);
         }
         self.lam[..self.n_active].fill(0.0);
         self.reuse = 0;
@@ -973,7 +913,7 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
                     break;
                 }
                 Some((c, up)) => {
-                    if !self.add(c, up) {
+                    if !self.add(qp, c, up) {
                         status = SolveStatus::Infeasible;
                         break;
                     }
@@ -999,7 +939,6 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
             self.y_s.fill(0.0);
             self.y_g.fill(0.0);
         } else {
-            self.primal_solution();
             if self.n_active > 0 {
                 self.refine(qp);
             }

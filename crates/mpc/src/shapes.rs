@@ -7,10 +7,10 @@
 //!
 //! | alias | plant | NX NU NY | N | N_u ≤ | NZ | NM | `Mpc` bytes | of which solver |
 //! |---|---|---|---|---|---|---|---|---|
-//! | [`GrubMpc`] | Grub (paper A), y = q | 4 2 1 | 20 | 10 | 21 | 58 | 39 984 | 23 840 |
-//! | [`AnkleMpc`] | one CARR muscle (paper B Eq 8), y = length | 2 1 1 | 10 | 10 | 11 | 29 | 12 912 | 8 112 |
-//! | [`JointMpc`] | one King Louie joint (Coupling-Torque MPC), y = q_i | 4 2 1 | 10 | 10 | 21 | 38 | 31 008 | 19 024 |
-//! | [`TinyBenchMpc`] | TinyMPC's benchmark size, y = x | 10 4 10 | 10 | 10 | 40 | 0 | 56 960 | 30 880 |
+//! | [`GrubMpc`] | Grub (paper A), y = q | 4 2 1 | 20 | 10 | 21 | 58 | 38 256 | 22 112 |
+//! | [`AnkleMpc`] | one CARR muscle (paper B Eq 8), y = length | 2 1 1 | 10 | 10 | 11 | 29 | 12 040 | 7 240 |
+//! | [`JointMpc`] | one King Louie joint (Coupling-Torque MPC), y = q_i | 4 2 1 | 10 | 10 | 21 | 38 | 29 760 | 17 776 |
+//! | [`TinyBenchMpc`] | TinyMPC's benchmark size, y = x | 10 4 10 | 10 | 10 | 40 | 0 | 56 320 | 30 240 |
 //!
 //! Byte counts are `core::mem::size_of` on 64-bit targets (checked by a test); the
 //! solver column is [`ActiveSet::MEMORY_BYTES`], whose formula also holds on 32-bit
@@ -36,13 +36,13 @@ pub type JointMpc = Mpc<4, 2, 1, 10, 21, 38>;
 pub type TinyBenchMpc = Mpc<10, 4, 10, 10, 40, 0>;
 
 /// `size_of::<GrubMpc>()` on 64-bit targets.
-pub const GRUB_MPC_BYTES: usize = 39_984;
+pub const GRUB_MPC_BYTES: usize = 38_256;
 /// `size_of::<AnkleMpc>()` on 64-bit targets.
-pub const ANKLE_MPC_BYTES: usize = 12_912;
+pub const ANKLE_MPC_BYTES: usize = 12_040;
 /// `size_of::<JointMpc>()` on 64-bit targets.
-pub const JOINT_MPC_BYTES: usize = 31_008;
+pub const JOINT_MPC_BYTES: usize = 29_760;
 /// `size_of::<TinyBenchMpc>()` on 64-bit targets.
-pub const TINY_BENCH_MPC_BYTES: usize = 56_960;
+pub const TINY_BENCH_MPC_BYTES: usize = 56_320;
 
 /// The embedded solver's share of each, from [`ActiveSet::MEMORY_BYTES`].
 pub const SOLVER_BYTES: [(&str, usize); 4] = [
