@@ -10,10 +10,9 @@
 //! minimise ½‖w‖²   subject to   lo ≤ M w ≤ hi,     z = R⁻¹ (w − v),   v = R⁻ᵀ f,
 //! ```
 //!
-//! whose rows are the rows of `R⁻¹` (simple bounds: `R⁻¹` is upper triangular, so a
-//! bound row costs half a dense row) and of `A R⁻¹` (general rows), each normalised to
-//! unit length. A step changes only `f` and the bounds, hence only `v`, `lo`, `hi`:
-//! nothing is refactorised.
+//! whose rows are the rows of `R⁻¹` (simple bounds) and of `A R⁻¹` (general rows),
+//! each normalised to unit length. A step changes only `f` and the bounds, hence only
+//! `v`, `lo`, `hi`: nothing is refactorised.
 //!
 //! The dual of the least-distance problem is solved by a primal active-set method on
 //! the multipliers `λ`. For a working set `W` the constrained stationary point solves
@@ -29,16 +28,32 @@
 //! The objective is scaled so that `max diag H = 1` and rows are unit-length, so the
 //! tolerances are distances in the decision variables' own units.
 //!
+//! # In the QP's own variables
+//! The method never forms `M`, `w` or `v`. With `z_u = −H⁻¹ f` (the unconstrained
+//! minimiser) and, for each row `a` of the working set, its direction
+//! `p = (s·H)⁻¹ aᵀ / ‖a R⁻¹‖`:
+//!
+//! ```text
+//! z = R⁻¹ (w − v) = z_u − Σ_W λ_i p_i,     (M Mᵀ)_ij = a_i·p_j / ‖a_i R⁻¹‖,
+//! d_i = (b_i − a_i·z_u) / ‖a_i R⁻¹‖,       m_g·w − hi_g = (a_g·z − bu_g) / ‖a_g R⁻¹‖,
+//! ```
+//!
+//! so the Gram entries are sparse dot products (a simple bound's is one entry of
+//! `p`), the bounds are needed for the working set's rows only, and every other row
+//! is tested in the QP's units, `lb ≤ z ≤ ub` and `bl ≤ A z ≤ bu` with `A` sparse
+//! (rate rows have two entries), at the cost of `A z` rather than `M w`; only a
+//! violated row is normalised. A simple bound's direction is a row of `(s·H)⁻¹`
+//! scaled; a general row's is stored.
+//!
 //! # Lazy rows
-//! Setup computes only the Cholesky factor `Lc = Rᵀ`; a row of `R⁻¹` (by forward
-//! substitution with `Lc`) or of `A R⁻¹` is built the first time it is needed after a
-//! setup, and most rows never are. The constraint checks do not need them: `R⁻¹ w`
-//! and `R⁻¹ v` are back substitutions with `Lcᵀ`, and a row not built yet is tested in
-//! the QP's own units (`lb ≤ z_i ≤ ub`, `bl ≤ A_g z ≤ bu`, with `A` sparse); only a
-//! violated row is built and normalised. Everything that reads `M` itself (the
-//! working-set factor, `w = −M_Wᵀ λ`, the refinement, the multipliers) reads rows of
-//! the working set, which were built when they entered it. When the model changes on
-//! every step (Coupling-Torque MPC), this removes most of the setup.
+//! Setup computes only the Cholesky factor `Lc = Rᵀ` of `s·H`. Rows of `(s·H)⁻¹`
+//! (a forward and a back substitution each) and general rows' directions are built
+//! the first time they are needed after a setup, and most are never needed: a row is
+//! built when it is first violated. Until every row of `(s·H)⁻¹` is built, products
+//! with it are the two triangular solves with `Lc`; from the second solve after a
+//! setup on, all of them are, and the products are one dot product per entry. When
+//! the model changes on every step (Coupling-Torque MPC), this removes most of the
+//! setup; when it does not (the Grub), every solve runs on the dense inverse.
 //!
 //! # Warm start
 //! `W` and its factor survive from one solve to the next (the factor depends only on
@@ -58,7 +73,7 @@ use crate::error::{MpcError, SolveInfo, SolveStatus};
 use crate::qp::{DenseQp, QpSolver};
 use crate::settings::ActiveSetSettings;
 
-/// Marks a row of `A R⁻¹` not yet built since the last setup (in place of its norm).
+/// Marks a row not yet built since the last setup (in place of its norm).
 const UNBUILT: f64 = -1.0;
 
 /// The embedded dual active-set solver for [`DenseQp<NZ, NM>`](DenseQp).
@@ -70,25 +85,29 @@ pub struct ActiveSet<const NZ: usize, const NM: usize> {
     settings: ActiveSetSettings,
     n: usize,
     m: usize,
-    /// Objective scale `1 / max diag H`.
+    /// Objective scale `s = 1 / max diag H`.
     obj_scale: f64,
-    /// Upper triangle (with the diagonal): rows of `R⁻¹` normalised to unit length,
-    /// built when first needed after a setup. Strictly lower triangle: the Cholesky
-    /// factor `Lc = Rᵀ` of the scaled `H` (row-major).
-    rs: [[f64; NZ]; NZ],
+    /// Until every column of `(s·H)⁻¹` is built (`phase < 2`): in the strictly lower
+    /// triangle the Cholesky factor `Lc = Rᵀ` of `s·H` (row-major), in the upper
+    /// triangle with the diagonal `(s·H)⁻¹` (symmetric), filled a column at a time,
+    /// each column when first needed after a setup (building column `i` writes
+    /// entries `(i, j ≥ i)` and `(j < i, i)`). From then on (`phase == 2`), all of
+    /// `(s·H)⁻¹`, mirrored into the lower triangle; `Lc` is not needed again before
+    /// the next setup.
+    lc: [[f64; NZ]; NZ],
     /// Diagonal of `Lc`.
     ld: [f64; NZ],
-    /// Norms of the rows of `R⁻¹` (`UNBUILT` for a row not built since the setup).
+    /// Norms of the simple rows of the least-distance problem, `‖e_iᵀ R⁻¹‖ =
+    /// √(s·H)⁻¹_ii` (`UNBUILT`: column `i` of `(s·H)⁻¹` not built since the setup).
     rn: [f64; NZ],
-    /// Rows of `A R⁻¹` normalised to unit length.
-    ms: [[f64; NZ]; NM],
-    /// Norms of the rows of `A R⁻¹` (0 marks an all-zero row, which is skipped;
-    /// `UNBUILT` a row not built since the setup).
+    /// Per general row `g`: `p_g = (s·H)⁻¹ a_gᵀ / ‖a_g R⁻¹‖`, the change of `z` per
+    /// unit of its multiplier (built when first needed after a setup).
+    pg: [[f64; NZ]; NM],
+    /// Norms `‖a_g R⁻¹‖` of the general rows (0 marks an all-zero row, which is
+    /// skipped; `UNBUILT` a row not built since the setup).
     mn: [f64; NM],
-    /// `v = R⁻ᵀ f` (scaled objective).
-    v: [f64; NZ],
-    /// The least-distance iterate `w`.
-    w: [f64; NZ],
+    /// The unconstrained minimiser `−H⁻¹ f`.
+    zu: [f64; NZ],
     /// Working set: constraint ids (`< NZ` simple bound, `≥ NZ` general row `id − NZ`).
     ws: [usize; NZ],
     /// Per working-set slot: the upper side is active.
@@ -100,9 +119,9 @@ pub struct ActiveSet<const NZ: usize, const NM: usize> {
     in_ws_s: [bool; NZ],
     /// Membership flags, general rows.
     in_ws_g: [bool; NM],
-    /// Solves since the last setup, capped at 2; from the second on, every row of
-    /// `R⁻¹` is built and products with `R⁻¹` use it (independent dot products)
-    /// instead of the triangular solves with `Lc` (a dependent chain).
+    /// Solves since the last setup, capped at 2; from the second on, all of `(s·H)⁻¹`
+    /// is stored and products with it are one dot product per entry (independent,
+    /// SIMD-friendly) instead of two triangular solves with `Lc`.
     phase: u8,
     /// Unit lower-triangular factor of `M_W M_Wᵀ` (row-major, strictly lower part used).
     l: [[f64; NZ]; NZ],
@@ -130,11 +149,12 @@ pub struct ActiveSet<const NZ: usize, const NM: usize> {
 
 impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     /// `core::mem::size_of::<ActiveSet<NZ, NM>>()`, spelled out (checked by a test):
-    /// `8·(2·NZ² + NM·NZ + 12·NZ + 2·NM + 1)` bytes of floats (`R⁻¹` with the
-    /// Cholesky factor, `A R⁻¹`, the working-set factor and the vectors), `(2·NZ + 4·NM + 4)` words of indices, the
-    /// 32-byte settings and `2·NZ + NM + 1` flag bytes, rounded up to 8.
+    /// `8·(2·NZ² + NM·NZ + 11·NZ + 2·NM + 1)` bytes of floats (the Cholesky factor
+    /// with `(s·H)⁻¹`, the general rows' directions, the working-set factor and the
+    /// vectors), `(2·NZ + 4·NM + 4)` words of indices, the 32-byte settings and
+    /// `2·NZ + NM + 1` flag bytes, rounded up to 8.
     pub const MEMORY_BYTES: usize = {
-        let floats = 2 * NZ * NZ + NM * NZ + 12 * NZ + 2 * NM + 1;
+        let floats = 2 * NZ * NZ + NM * NZ + 11 * NZ + 2 * NM + 1;
         let words = 2 * NZ + 4 * NM + 4;
         let settings = 32;
         let flags = 2 * NZ + NM + 1;
@@ -149,13 +169,12 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             n: 0,
             m: 0,
             obj_scale: 1.0,
-            rs: [[0.0; NZ]; NZ],
+            lc: [[0.0; NZ]; NZ],
             ld: [0.0; NZ],
             rn: [0.0; NZ],
-            ms: [[0.0; NZ]; NM],
+            pg: [[0.0; NZ]; NM],
             mn: [0.0; NM],
-            v: [0.0; NZ],
-            w: [0.0; NZ],
+            zu: [0.0; NZ],
             ws: [0; NZ],
             upper: [false; NZ],
             bnd: [0.0; NZ],
@@ -215,17 +234,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         &self.y_g
     }
 
-    // --- rows of the least-distance problem -------------------------------------
-
-    #[inline]
-    fn row_dot(&self, c: usize, x: &[f64; NZ]) -> f64 {
-        let n = self.n;
-        if c < NZ {
-            dot(&self.rs[c][c..n], &x[c..n])
-        } else {
-            dot(&self.ms[c - NZ][..n], &x[..n])
-        }
-    }
+    // --- rows and their directions ----------------------------------------------
 
     /// `A_g x` for general row `g` of `a` (the `A` given to the last setup), over its
     /// support only.
@@ -236,89 +245,84 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         dot(&a[lo..glo], &x[lo..glo]) + dot(&a[ghi..hi], &x[ghi..hi])
     }
 
-    /// Builds row `g` of `A R⁻¹` (`qp.a` is the `A` given to the last setup) from the
-    /// rows of `R⁻¹` over the row's support, normalised, and its norm `mn[g]`.
-    fn build_row(&mut self, qp: &DenseQp<NZ, NM>, g: usize) {
+    /// `x ← (s·H)⁻¹ x`: with all of `(s·H)⁻¹` stored, one dot product per entry
+    /// (independent of one another); otherwise a forward and a back substitution with
+    /// `Lc` (each entry waits for the one before).
+    fn hinv_solve(&self, x: &mut [f64; NZ]) {
         let n = self.n;
-        let [lo, glo, ghi, hi] = self.support[g];
-        let a = &qp.a[g];
-        for i in (lo..glo).chain(ghi..hi) {
-            if a[i] != 0.0 {
-                self.ensure_rinv(i);
+        if self.phase == 2 {
+            let t = *x;
+            for i in 0..n {
+                x[i] = dot(&self.lc[i][..n], &t[..n]);
             }
+        } else {
+            lc_solve(&self.lc, &self.ld, &mut x[..n]);
+            lct_solve(&self.lc, &self.ld, &mut x[..n]);
         }
-        let row = &mut self.ms[g];
-        row[..n].fill(0.0);
-        for i in (lo..glo).chain(ghi..hi) {
-            if a[i] != 0.0 {
-                axpy(a[i] * self.rn[i], &self.rs[i][i..n], &mut row[i..n]);
-            }
-        }
-        let nrm = libm::sqrt(dot(&row[..n], &row[..n]));
-        let inv = if nrm > 0.0 { 1.0 / nrm } else { 0.0 };
-        for x in row[..n].iter_mut() {
-            *x *= inv;
-        }
-        self.mn[g] = nrm;
     }
 
-    /// Builds row `i` of `R⁻¹`, normalised, and its norm `rn[i]`: `(R⁻¹)ᵢ = Lc⁻¹ e_i`
-    /// (transposed), by forward substitution from entry `i` on.
-    fn build_rinv(&mut self, i: usize) {
+    /// Builds column `i` of `(s·H)⁻¹` (`Lc y = e_i` from entry `i` on, then `Lcᵀ x = y`)
+    /// and the norm of simple row `i`, `rn[i] = ‖y‖`.
+    fn build_hinv_row(&mut self, i: usize) {
         let n = self.n;
         let mut y = [0.0; NZ];
         y[i] = 1.0 / self.ld[i];
         let mut ss = y[i] * y[i];
         for j in i + 1..n {
-            y[j] = -dot(&self.rs[j][i..j], &y[i..j]) / self.ld[j];
+            y[j] = -dot(&self.lc[j][i..j], &y[i..j]) / self.ld[j];
             ss += y[j] * y[j];
         }
-        let nrm = libm::sqrt(ss);
-        self.rn[i] = nrm;
-        let inv = 1.0 / nrm;
-        for (x, v) in self.rs[i][i..n].iter_mut().zip(&y[i..n]) {
+        lct_solve(&self.lc, &self.ld, &mut y[..n]);
+        for j in 0..i {
+            self.lc[j][i] = y[j];
+        }
+        self.lc[i][i..n].copy_from_slice(&y[i..n]);
+        self.rn[i] = libm::sqrt(ss);
+    }
+
+    /// Builds column `i` of `(s·H)⁻¹` unless it was built since the last setup.
+    #[inline]
+    fn ensure_simple(&mut self, i: usize) {
+        if self.rn[i] == UNBUILT {
+            self.build_hinv_row(i);
+        }
+    }
+
+    /// Builds general row `g`'s direction `p_g` and norm `mn[g]` (`qp.a` is the `A`
+    /// given to the last setup): `‖a R⁻¹‖ = ‖Lc⁻¹ aᵀ‖` by forward substitution from the
+    /// row's first nonzero on, then `p_g = Lc⁻ᵀ (Lc⁻¹ aᵀ) / ‖a R⁻¹‖`; with all of
+    /// `(s·H)⁻¹` stored, `p` is the sum of its rows over the row's support and
+    /// `‖a R⁻¹‖² = a·p`.
+    fn build_row(&mut self, qp: &DenseQp<NZ, NM>, g: usize) {
+        let n = self.n;
+        let [lo, glo, ghi, hi] = self.support[g];
+        let a = &qp.a[g];
+        let mut p = [0.0; NZ];
+        let nrm = if self.phase == 2 {
+            for i in (lo..glo).chain(ghi..hi) {
+                if a[i] != 0.0 {
+                    axpy(a[i], &self.lc[i][..n], &mut p[..n]);
+                }
+            }
+            libm::sqrt(libm::fmax(self.a_dot(&qp.a, g, &p), 0.0))
+        } else {
+            p[lo..hi].copy_from_slice(&a[lo..hi]);
+            for j in lo..n {
+                let (head, tail) = p.split_at_mut(j);
+                tail[0] = (tail[0] - dot(&self.lc[j][lo..j], &head[lo..j])) / self.ld[j];
+            }
+            let nrm = libm::sqrt(dot(&p[lo..n], &p[lo..n]));
+            lct_solve(&self.lc, &self.ld, &mut p[..n]);
+            nrm
+        };
+        let inv = if nrm > 0.0 { 1.0 / nrm } else { 0.0 };
+        for (x, v) in self.pg[g][..n].iter_mut().zip(&p[..n]) {
             *x = v * inv;
         }
+        self.mn[g] = nrm;
     }
 
-    /// Builds row `i` of `R⁻¹` unless it was built since the last setup.
-    #[inline]
-    fn ensure_rinv(&mut self, i: usize) {
-        if self.rn[i] == UNBUILT {
-            self.build_rinv(i);
-        }
-    }
-
-    /// `x ← R⁻¹ x`: with every row of `R⁻¹` built, one dot product per entry;
-    /// otherwise a back substitution with `Lcᵀ`.
-    fn r_inv(&self, x: &mut [f64; NZ]) {
-        let n = self.n;
-        if self.phase == 2 {
-            let t = *x;
-            for i in 0..n {
-                x[i] = self.rn[i] * dot(&self.rs[i][i..n], &t[i..n]);
-            }
-        } else {
-            lct_solve(&self.rs, &self.ld, &mut x[..n]);
-        }
-    }
-
-    /// `x ← R⁻ᵀ x`: with every row of `R⁻¹` built, a sum of its rows; otherwise a
-    /// forward substitution with `Lc`.
-    fn r_inv_t(&self, x: &mut [f64; NZ]) {
-        let n = self.n;
-        if self.phase == 2 {
-            let t = *x;
-            x[..n].fill(0.0);
-            for i in 0..n {
-                axpy(self.rn[i] * t[i], &self.rs[i][i..n], &mut x[i..n]);
-            }
-        } else {
-            lc_solve(&self.rs, &self.ld, &mut x[..n]);
-        }
-    }
-
-    /// Builds row `g` of `A R⁻¹` unless it was built since the last setup.
+    /// Builds general row `g` unless it was built since the last setup.
     #[inline]
     fn ensure_row(&mut self, qp: &DenseQp<NZ, NM>, g: usize) {
         if self.mn[g] == UNBUILT {
@@ -326,32 +330,64 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         }
     }
 
+    /// `x ← x + alpha · p_c` for the direction `p_c` of row `c` (built): `z` moves by
+    /// `−λ_c p_c` per multiplier `λ_c` of the normalised row. A simple bound's is
+    /// column `c` of `(s·H)⁻¹` over `‖e_cᵀ R⁻¹‖`.
     #[inline]
-    fn rows_dot(&self, a: usize, b: usize) -> f64 {
+    fn axpy_direction(&self, c: usize, alpha: f64, x: &mut [f64; NZ]) {
         let n = self.n;
-        match (a < NZ, b < NZ) {
-            (true, true) => {
-                let s = a.max(b);
-                dot(&self.rs[a][s..n], &self.rs[b][s..n])
+        if c < NZ {
+            let a = alpha / self.rn[c];
+            if self.phase == 2 {
+                axpy(a, &self.lc[c][..n], &mut x[..n]);
+            } else {
+                for j in 0..c {
+                    x[j] += a * self.lc[j][c];
+                }
+                axpy(a, &self.lc[c][c..n], &mut x[c..n]);
             }
-            (true, false) => dot(&self.rs[a][a..n], &self.ms[b - NZ][a..n]),
-            (false, true) => dot(&self.rs[b][b..n], &self.ms[a - NZ][b..n]),
-            (false, false) => dot(&self.ms[a - NZ][..n], &self.ms[b - NZ][..n]),
+        } else {
+            axpy(alpha, &self.pg[c - NZ][..n], &mut x[..n]);
         }
     }
 
-    /// The least-distance bound of row `c` (built) on the given side, for the current
-    /// `v`: a QP bound `b` on `a·z`, `z = R⁻¹ (w − v)`, is `m·w ≤ b / ‖a R⁻¹‖ + m·v` for
-    /// the normalised row `m = a R⁻¹ / ‖a R⁻¹‖` (the same for `≥`).
+    /// `a_c·x / ‖a_c R⁻¹‖` for row `c` (built): the normalised row applied to a
+    /// direction in `z`.
+    #[inline]
+    fn row_apply(&self, qp: &DenseQp<NZ, NM>, c: usize, x: &[f64; NZ]) -> f64 {
+        if c < NZ {
+            x[c] / self.rn[c]
+        } else {
+            self.a_dot(&qp.a, c - NZ, x) / self.mn[c - NZ]
+        }
+    }
+
+    /// Entry `m_a·m_b` of `M Mᵀ` for built rows `a` and `b`: `a`'s normalised row
+    /// applied to `b`'s direction (`m_a·m_b = a_a (s·H)⁻¹ a_bᵀ / (‖·‖ ‖·‖)`), with the
+    /// sparser row (a simple bound) applied.
+    #[inline]
+    fn rows_dot(&self, qp: &DenseQp<NZ, NM>, a: usize, b: usize) -> f64 {
+        let (a, b) = if b < NZ && a >= NZ { (b, a) } else { (a, b) };
+        match (a < NZ, b < NZ) {
+            (true, true) => self.lc[a.min(b)][a.max(b)] / (self.rn[a] * self.rn[b]),
+            (true, false) => self.pg[b - NZ][a] / self.rn[a],
+            _ => self.row_apply(qp, a, &self.pg[b - NZ]),
+        }
+    }
+
+    /// The least-distance bound of row `c` (built) on the given side: a QP bound `b`
+    /// on `a·z` becomes `m·w ≤ (b − a·z_u) / ‖a R⁻¹‖` for the normalised row `m` and
+    /// the unconstrained minimiser `z_u` (the same for `≥`).
     #[inline]
     fn ldp_bound(&self, qp: &DenseQp<NZ, NM>, c: usize, upper: bool) -> f64 {
-        let (b, nrm) = if c < NZ {
-            (if upper { qp.ub[c] } else { qp.lb[c] }, self.rn[c])
+        if c < NZ {
+            let b = if upper { qp.ub[c] } else { qp.lb[c] };
+            (b - self.zu[c]) / self.rn[c]
         } else {
             let g = c - NZ;
-            (if upper { qp.bu[g] } else { qp.bl[g] }, self.mn[g])
-        };
-        b / nrm + self.row_dot(c, &self.v)
+            let b = if upper { qp.bu[g] } else { qp.bl[g] };
+            (b - self.a_dot(&qp.a, g, &self.zu)) / self.mn[g]
+        }
     }
 
     fn set_flag(&mut self, c: usize, on: bool) {
@@ -371,24 +407,24 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
 
     /// Fills `srow` with the factor row of constraint `c` against the working set and
     /// returns its pivot (≈ 0 when `c` is linearly dependent on the working set).
-    fn factor_row(&mut self, c: usize) -> f64 {
+    fn factor_row(&mut self, qp: &DenseQp<NZ, NM>, c: usize) -> f64 {
         let k = self.n_active;
         // Gram entries with the rows already in W, then forward substitution with
         // `sd = D srow` kept alongside, so that each step is one dot product.
         let mut sd = [0.0; NZ];
         for i in 0..k {
-            let y = self.rows_dot(self.ws[i], c) - dot(&self.l[i][..i], &sd[..i]);
+            let y = self.rows_dot(qp, self.ws[i], c) - dot(&self.l[i][..i], &sd[..i]);
             self.srow[i] = y / self.dg[i];
             sd[i] = y;
         }
-        self.rows_dot(c, c) - dot(&self.srow[..k], &sd[..k])
+        self.rows_dot(qp, c, c) - dot(&self.srow[..k], &sd[..k])
     }
 
     /// Appends constraint `c` with multiplier `lam` if it is linearly independent of the
     /// working set; `false` (nothing changed) otherwise.
-    fn try_append(&mut self, c: usize, upper: bool, lam: f64) -> bool {
+    fn try_append(&mut self, qp: &DenseQp<NZ, NM>, c: usize, upper: bool, lam: f64) -> bool {
         let k = self.n_active;
-        let dnew = self.factor_row(c);
+        let dnew = self.factor_row(qp, c);
         if k >= self.n || dnew.is_nan() || dnew < self.settings.singular_tol {
             return false;
         }
@@ -410,7 +446,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     fn add(&mut self, qp: &DenseQp<NZ, NM>, c: usize, upper: bool) -> bool {
         let mut lam_c = 0.0;
         loop {
-            if self.try_append(c, upper, lam_c) {
+            if self.try_append(qp, c, upper, lam_c) {
                 self.bnd[self.n_active - 1] = self.ldp_bound(qp, c, upper);
                 return true;
             }
@@ -535,31 +571,25 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         true
     }
 
-    /// `w = −M_Wᵀ λ`.
-    fn primal_from_lam(&mut self) {
-        let n = self.n;
-        self.w[..n].fill(0.0);
+    /// `z = z_u − Σ_W λ_i p_i`: the primal point of the multipliers `λ` (in the
+    /// least-distance problem, `z = R⁻¹ (w − v)` with `w = −M_Wᵀ λ`).
+    fn primal_solution(&mut self) {
+        let mut z = self.zu;
         for i in 0..self.n_active {
-            let c = self.ws[i];
-            let a = -self.lam[i];
-            if c < NZ {
-                axpy(a, &self.rs[c][c..n], &mut self.w[c..n]);
-            } else {
-                axpy(a, &self.ms[c - NZ][..n], &mut self.w[..n]);
-            }
+            self.axpy_direction(self.ws[i], -self.lam[i], &mut z);
         }
+        self.z = z;
     }
 
     /// The most violated row not in `W`, by more than `primal_tol`, at the primal point
-    /// `z = R⁻¹ (w − v)` of the current `w` (left in `z`).
+    /// of the current `λ` (left in `z`).
     ///
     /// The rows are tested in the QP's own units, `lb ≤ z ≤ ub` and `bl ≤ A z ≤ bu`
     /// with `A` sparse (rate rows have two entries), and only a violated row is
     /// normalised: its violation in the least-distance problem is the QP's divided by
     /// the row's norm (`m·w − hi = (a·z − b) / ‖a R⁻¹‖`), so it is the same test as
-    /// `M w ≤ hi` at the cost of `A z` instead of `M w`. A row of `R⁻¹` or `A R⁻¹` is
-    /// built the first time it is violated after a setup; rows that stay satisfied
-    /// never are.
+    /// `M w ≤ hi` at the cost of `A z` instead of `M w`. A row is built the first time
+    /// it is violated after a setup; rows that stay satisfied never are.
     fn most_violated(&mut self, qp: &DenseQp<NZ, NM>) -> Option<(usize, bool)> {
         self.primal_solution();
         let mut worst = self.settings.primal_tol;
@@ -576,7 +606,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             if self.in_ws_s[i] {
                 continue;
             }
-            self.ensure_rinv(i);
+            self.ensure_simple(i);
             let viol = excess / self.rn[i];
             if viol > worst {
                 worst = viol;
@@ -611,73 +641,60 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         pick
     }
 
-    /// `z = R⁻¹ (w − v)`.
-    fn primal_solution(&mut self) {
-        let n = self.n;
-        for j in 0..n {
-            self.z[j] = self.w[j] - self.v[j];
-        }
-        let mut z = self.z;
-        self.r_inv(&mut z);
-        self.z = z;
-    }
-
     /// One step of iterative refinement of `(z, λ)` on the final working set, with
-    /// residuals taken in the QP's own variables: `z` from `w − v` loses digits when
-    /// `f` is large next to `H` (a stiff soft-constraint penalty), and this restores
-    /// them at the cost of about one iteration. Uses the existing factors only.
+    /// residuals taken in the QP's own variables: `z` loses digits when `f` is large
+    /// next to `H` (a stiff soft-constraint penalty) or `H` is ill-conditioned, and
+    /// this restores them at the cost of about one iteration. Uses the existing
+    /// factors only.
     fn refine(&mut self, qp: &DenseQp<NZ, NM>) {
         let (n, k, s) = (self.n, self.n_active, self.obj_scale);
-        // r1 = s(H z + f) + Σ μ a, with μ = λ / ‖row‖.
-        let mut r1 = [0.0; NZ];
+        // r = s(H z + f) + Σ μ a, with μ = λ / ‖row‖; q = (s·H)⁻¹ r.
+        let mut q = [0.0; NZ];
         for i in 0..n {
-            r1[i] = s * (dot(&qp.h[i][..n], &self.z[..n]) + qp.f[i]);
+            q[i] = s * (dot(&qp.h[i][..n], &self.z[..n]) + qp.f[i]);
         }
         for i in 0..k {
             let c = self.ws[i];
             if c < NZ {
-                r1[c] += self.lam[i] / self.rn[c];
+                q[c] += self.lam[i] / self.rn[c];
             } else {
                 let g = c - NZ;
-                axpy(self.lam[i] / self.mn[g], &qp.a[g][..n], &mut r1[..n]);
+                axpy(self.lam[i] / self.mn[g], &qp.a[g][..n], &mut q[..n]);
             }
         }
-        // t = R⁻ᵀ r1.
-        let mut t = r1;
-        self.r_inv_t(&mut t);
-        // K δλ = −(r2 / ‖row‖ + M_W t), r2 = b − a·z on the active side.
+        self.hinv_solve(&mut q);
+        // K δλ = −(b − a·z + a·q) / ‖row‖ on the active side.
         for i in 0..k {
             let c = self.ws[i];
-            let (b, az, nrm) = if c < NZ {
+            let (b, az, aq, nrm) = if c < NZ {
                 let b = if self.upper[i] { qp.ub[c] } else { qp.lb[c] };
-                (b, self.z[c], self.rn[c])
+                (b, self.z[c], q[c], self.rn[c])
             } else {
                 let g = c - NZ;
                 let b = if self.upper[i] { qp.bu[g] } else { qp.bl[g] };
-                (b, self.a_dot(&qp.a, g, &self.z), self.mn[g])
+                (
+                    b,
+                    self.a_dot(&qp.a, g, &self.z),
+                    self.a_dot(&qp.a, g, &q),
+                    self.mn[g],
+                )
             };
-            self.fwd[i] =
-                -((b - az) / nrm + self.row_dot(c, &t)) - dot(&self.l[i][..i], &self.fwd[..i]);
+            self.fwd[i] = -((b - az) / nrm + aq / nrm) - dot(&self.l[i][..i], &self.fwd[..i]);
         }
         self.reuse = 0;
         for i in 0..k {
             self.lam_star[i] = self.fwd[i] / self.dg[i];
         }
         back_substitute(&self.l, &mut self.lam_star[..k]);
-        // δz = −R⁻¹ (t + M_Wᵀ δλ).
+        // δz = −(q + Σ δλ p).
         for i in 0..k {
-            let c = self.ws[i];
-            let a = self.lam_star[i];
-            if c < NZ {
-                axpy(a, &self.rs[c][c..n], &mut t[c..n]);
-            } else {
-                axpy(a, &self.ms[c - NZ][..n], &mut t[..n]);
-            }
-            self.lam[i] += a;
+            self.axpy_direction(self.ws[i], self.lam_star[i], &mut q);
         }
-        self.r_inv(&mut t);
+        for i in 0..k {
+            self.lam[i] += self.lam_star[i];
+        }
         for i in 0..n {
-            self.z[i] -= t[i];
+            self.z[i] -= q[i];
         }
     }
 
@@ -747,10 +764,10 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
             return Err(MpcError::NotPositiveDefinite);
         }
         self.obj_scale = 1.0 / hmax;
-        // Cholesky H·s = Lc Lcᵀ: strictly lower part in `rs`, diagonal in `ld`.
+        // Cholesky H·s = Lc Lcᵀ: strictly lower part in `lc`, diagonal in `ld`.
         let s = self.obj_scale;
         for j in 0..n {
-            let d = qp.h[j][j] * s - dot(&self.rs[j][..j], &self.rs[j][..j]);
+            let d = qp.h[j][j] * s - dot(&self.lc[j][..j], &self.lc[j][..j]);
             if d.is_nan() || d <= 0.0 {
                 return Err(MpcError::NotPositiveDefinite);
             }
@@ -759,14 +776,14 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
             self.ld[j] = djj;
             for i in j + 1..n {
                 let x =
-                    0.5 * (qp.h[i][j] + qp.h[j][i]) * s - dot(&self.rs[i][..j], &self.rs[j][..j]);
-                self.rs[i][j] = x * inv;
+                    0.5 * (qp.h[i][j] + qp.h[j][i]) * s - dot(&self.lc[i][..j], &self.lc[j][..j]);
+                self.lc[i][j] = x * inv;
             }
         }
-        // Rows of `R⁻¹` are built lazily too (see [`ActiveSet::build_rinv`]). Their
-        // entries are bounded by `|Lc⁻¹| ≤ M(Lc)⁻¹` (M the comparison matrix; Higham,
-        // Accuracy and Stability, Thm 8.12): `|(R⁻¹)_ij| ≤ y_j` with `M(Lc) y = 1`, so
-        // every row of `R⁻¹` has norm at most `√Y`, `Y = Σ y_j²`.
+        // Rows of `(s·H)⁻¹` are built lazily (see [`ActiveSet::build_hinv_row`]). The
+        // entries of `R⁻¹ = Lc⁻ᵀ` are bounded by `|Lc⁻¹| ≤ M(Lc)⁻¹` (M the comparison
+        // matrix; Higham, Accuracy and Stability, Thm 8.12): `|(R⁻¹)_ij| ≤ y_j` with
+        // `M(Lc) y = 1`, so every row of `R⁻¹` has norm at most `√Y`, `Y = Σ y_j²`.
         self.rn[..n].fill(UNBUILT);
         self.phase = 0;
         let mut y = [0.0; NZ];
@@ -774,12 +791,12 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
         for j in 0..n {
             let mut acc = 1.0;
             for t in 0..j {
-                acc += libm::fabs(self.rs[j][t]) * y[t];
+                acc += libm::fabs(self.lc[j][t]) * y[t];
             }
             y[j] = acc / self.ld[j];
             yy += y[j] * y[j];
         }
-        // Rows of A R⁻¹ are built lazily (see [`ActiveSet::build_row`]): here only the
+        // General rows are built lazily (see [`ActiveSet::build_row`]): here only the
         // support of each row of `A` (first and last nonzero, longest interior run of
         // zeros; the previous setup's is kept while it still covers every nonzero, as
         // it does when only the model changes) and the mark `mn = UNBUILT`. A row whose
@@ -846,10 +863,10 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
                 }
                 self.ensure_row(qp, c - NZ);
             } else {
-                self.ensure_rinv(c);
+                self.ensure_simple(c);
             }
             // Rows that became dependent under the new matrices are left out.
-            self.try_append(c, up, 0.0);
+            self.try_append(qp, c, up, 0.0);
         }
         Ok(())
     }
@@ -859,29 +876,34 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
         if n == 0 {
             return SolveInfo::default();
         }
-        // v = R⁻ᵀ f·s (Lc v = f·s). Only the working set's rows need their bounds in
-        // the least-distance problem; every other row is tested in the QP's units.
-        for i in 0..n {
-            self.v[i] = qp.f[i] * self.obj_scale;
-        }
+        // The unconstrained minimiser z_u = −(s·H)⁻¹ f·s. Only the working set's rows
+        // need their bounds in the least-distance problem; every other row is tested in
+        // the QP's units.
         if self.phase == 1 {
             for i in 0..n {
-                self.ensure_rinv(i);
+                self.ensure_simple(i);
+            }
+            for i in 0..n {
+                for j in 0..i {
+                    self.lc[i][j] = self.lc[j][i];
+                }
             }
         }
         self.phase = (self.phase + 1).min(2);
-        let mut v = self.v;
-        self.r_inv_t(&mut v);
-        self.v = v;
+        let mut zu = [0.0; NZ];
+        for i in 0..n {
+            zu[i] = -qp.f[i] * self.obj_scale;
+        }
+        self.hinv_solve(&mut zu);
+        self.zu = zu;
+        // Non-short-circuit `&` and `|`: one branch-free pass over the bounds.
         let mut consistent = true;
         for i in 0..n {
             consistent &= qp.lb[i] <= qp.ub[i];
         }
         for g in 0..m {
-            if self.mn[g] == 0.0 {
-                consistent &= qp.bl[g] <= 0.0 && qp.bu[g] >= 0.0;
-            }
-            consistent &= qp.bl[g] <= qp.bu[g];
+            let (bl, bu) = (qp.bl[g], qp.bu[g]);
+            consistent &= (bl <= bu) & ((self.mn[g] != 0.0) | ((bl <= 0.0) & (bu >= 0.0)));
         }
         // Start from λ = 0 on the previous working set (or an empty one).
         if !self.settings.warm_start {
@@ -906,7 +928,6 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
                 continue;
             }
             self.lam[..self.n_active].copy_from_slice(&self.lam_star[..self.n_active]);
-            self.primal_from_lam();
             match self.most_violated(qp) {
                 None => {
                     status = SolveStatus::Optimal;
@@ -922,7 +943,6 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
         }
         if status != SolveStatus::Optimal {
             // Last dual iterate, clipped to the simple bounds.
-            self.primal_from_lam();
             self.primal_solution();
             for i in 0..n {
                 self.z[i] = self.z[i].max(qp.lb[i]).min(qp.ub[i]);
@@ -955,7 +975,7 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
 /// `aᵀ b` over the shorter length, with four partial sums: a single running sum is
 /// bound by the latency of the floating-point add, four keep the adder busy (and map
 /// onto SIMD lanes). The grouping is fixed, so results are deterministic.
-#[inline]
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);

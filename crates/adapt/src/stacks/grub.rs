@@ -365,7 +365,7 @@ impl Controller<NY, NU, NR> for GrubPidStack {
 /// scenarios against all 20 moves free: RMS errors within 0.1 %, q_goal errors within
 /// 0.001°, rise times equal (every figure the README prints but one q_goal, 0.107° →
 /// 0.108°, unchanged), with half the QP's variables and 37 % of its memory
-/// (`softctl_mpc::GrubMpc`: 38 256 B, 103 760 B with 20 free moves).
+/// (`softctl_mpc::GrubMpc`: 38 088 B, 103 432 B with 20 free moves).
 pub const CONTROL_HORIZON: usize = 10;
 
 /// MRAC of the Grub: Eq 13's six parameters, one joint.
