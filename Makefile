@@ -1,7 +1,7 @@
 # softctl — the two commands of the README.
 #   make run    the main job: a closed-loop run on the built-in default scenario
 #   make test   every test: fmt, clippy, Rust tests, rustdoc, the no_std build, the Python wheel
-.PHONY: run test fmt clippy-driver rust-build rust-run firmware-run rust-tests docs lint nostd python-deps python-tests bench bench-python firmware firmware-tools soak
+.PHONY: run test fmt clippy-driver rust-tests docs lint nostd python-tests bench bench-python firmware firmware-tools soak
 
 EMBEDDED_TARGET ?= thumbv7em-none-eabihf
 NOSTD_CRATES := -p softctl-plant -p softctl-mpc -p softctl-adapt
@@ -14,15 +14,7 @@ export CARGO_INCREMENTAL ?= 0
 run:
 	cargo run --release
 
-# On two cores, `make test` overlaps what does not compete: the Python test tools
-# install (network) while the test build compiles; the firmware test (two fat-LTO
-# builds in their own target folders, then QEMU) runs beside the other Rust tests;
-# pytest runs while the no_std build and rustdoc compile. Output is grouped per step.
-PARALLEL := $(MAKE) --no-print-directory -j2 --output-sync=target
-test: fmt firmware-tools
-	$(PARALLEL) rust-build python-deps
-	$(PARALLEL) rust-run firmware-run
-	$(PARALLEL) python-tests docs nostd
+test: fmt firmware-tools rust-tests docs nostd python-tests
 
 # Clippy's lints run inside the test build: clippy-driver compiles the workspace's own
 # crates (the mechanism `cargo clippy` itself uses, there for a check-only build), with
@@ -50,27 +42,9 @@ lint: fmt
 	cargo clippy --workspace --all-targets --all-features -- -D warnings
 	$(RUSTDOC) --workspace
 
-rust-tests: rust-build
-	$(LINTED) cargo test --workspace --all-features
-
-# The build of `rust-tests`, which also writes down where the firmware test's binary
-# is, so that `firmware-run` can run it without taking Cargo's lock on `target/`.
-FIRMWARE_TEST := the_firmware_replays_each_shipped_controller_bit_for_bit_within_its_budgets
-FIRMWARE_BIN := target/firmware-test-binary
-rust-build: clippy-driver
+rust-tests: clippy-driver
 	$(LINTED) cargo test --workspace --all-features --tests --benches --no-run
-	@$(LINTED) cargo test -p softctl-tests --all-features --test firmware --no-run \
-	  --message-format=json 2>/dev/null \
-	  | sed -n 's/.*"executable":"\([^"]*\)".*/\1/p' | tail -n 1 > $(FIRMWARE_BIN)
-	@test -s $(FIRMWARE_BIN) || { echo "the firmware test's binary was not found"; exit 1; }
-
-# The Rust tests but the firmware test, and the firmware test on its own (its binary
-# run directly; Make's jobserver is not passed on to its nested Cargo builds).
-rust-run: clippy-driver
-	$(LINTED) cargo test --workspace --all-features -- --skip $(FIRMWARE_TEST)
-firmware-run:
-	@test -s $(FIRMWARE_BIN) || { echo "run make rust-build first"; exit 1; }
-	env -u MAKEFLAGS -u MFLAGS "$$(cat $(FIRMWARE_BIN))"
+	$(LINTED) cargo test --workspace --all-features
 
 # Broken links and malformed docs in the library crates' API (rustdoc -D warnings).
 docs:
@@ -117,19 +91,12 @@ firmware: firmware-tools
 # is the dev profile's (optimised, debug assertions on), built like `rust-tests` builds
 # (the same features, the same linting compiler), so it reuses that build's artifacts and
 # compiles only pyo3 and the bindings (the README shows the release build).
-# The Python test tools, installed once into $(VENV) (again when this file changes).
-TEST_TOOLS := $(VENV)/.test-tools
-python-deps: $(TEST_TOOLS)
-$(TEST_TOOLS): Makefile
-	@set -e; \
-	[ -x $(VENV)/bin/python ] || python3 -m venv $(VENV); \
-	$(VENV)/bin/python -m pip install --quiet --upgrade pip; \
-	$(VENV)/bin/python -m pip install --quiet maturin numpy pytest mcap jsonschema mypy "ray[tune]>=2.9"; \
-	touch $@
-
-python-tests: clippy-driver $(TEST_TOOLS)
+python-tests: clippy-driver
 	@if [ -f crates/py/pyproject.toml ]; then \
 	  set -e; \
+	  [ -x $(VENV)/bin/python ] || python3 -m venv $(VENV); \
+	  $(VENV)/bin/python -m pip install --quiet --upgrade pip; \
+	  $(VENV)/bin/python -m pip install --quiet maturin numpy pytest mcap jsonschema mypy "ray[tune]>=2.9"; \
 	  $(LINTED) $(VENV)/bin/maturin build --manifest-path crates/py/Cargo.toml --out target/wheels --quiet; \
 	  $(VENV)/bin/python -m pip install --quiet --force-reinstall --no-deps target/wheels/softctl-*.whl; \
 	  $(VENV)/bin/python -m mypy.stubtest softctl; \
