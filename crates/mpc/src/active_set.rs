@@ -263,7 +263,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
 
     /// Builds column `i` of `(s·H)⁻¹` (`Lc y = e_i` from entry `i` on, then `Lcᵀ x = y`)
     /// and the norm of simple row `i`, `rn[i] = ‖y‖`.
-    fn build_hinv_row(&mut self, i: usize) {
+    fn build_hinv_column(&mut self, i: usize) {
         let n = self.n;
         let mut y = [0.0; NZ];
         y[i] = 1.0 / self.ld[i];
@@ -280,11 +280,25 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         self.rn[i] = libm::sqrt(ss);
     }
 
+    /// Builds every column of `(s·H)⁻¹` not built yet and mirrors the upper triangle
+    /// into the lower one, over `Lc` (the switch to `phase == 2`).
+    fn complete_hinv(&mut self) {
+        let n = self.n;
+        for i in 0..n {
+            self.ensure_simple(i);
+        }
+        for i in 0..n {
+            for j in 0..i {
+                self.lc[i][j] = self.lc[j][i];
+            }
+        }
+    }
+
     /// Builds column `i` of `(s·H)⁻¹` unless it was built since the last setup.
     #[inline]
     fn ensure_simple(&mut self, i: usize) {
         if self.rn[i] == UNBUILT {
-            self.build_hinv_row(i);
+            self.build_hinv_column(i);
         }
     }
 
@@ -351,14 +365,34 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         }
     }
 
-    /// `a_c·x / ‖a_c R⁻¹‖` for row `c` (built): the normalised row applied to a
-    /// direction in `z`.
+    /// `a_c·x` for row `c`: `x_c` for a simple bound, `A_g x` for general row `g`.
     #[inline]
-    fn row_apply(&self, qp: &DenseQp<NZ, NM>, c: usize, x: &[f64; NZ]) -> f64 {
+    fn row_value(&self, qp: &DenseQp<NZ, NM>, c: usize, x: &[f64; NZ]) -> f64 {
         if c < NZ {
-            x[c] / self.rn[c]
+            x[c]
         } else {
-            self.a_dot(&qp.a, c - NZ, x) / self.mn[c - NZ]
+            self.a_dot(&qp.a, c - NZ, x)
+        }
+    }
+
+    /// The QP's bound of row `c` on the given side.
+    #[inline]
+    fn row_bound(qp: &DenseQp<NZ, NM>, c: usize, upper: bool) -> f64 {
+        match (c < NZ, upper) {
+            (true, true) => qp.ub[c],
+            (true, false) => qp.lb[c],
+            (false, true) => qp.bu[c - NZ],
+            (false, false) => qp.bl[c - NZ],
+        }
+    }
+
+    /// `‖a_c R⁻¹‖`, the norm of row `c` (built) in the least-distance problem.
+    #[inline]
+    fn row_norm(&self, c: usize) -> f64 {
+        if c < NZ {
+            self.rn[c]
+        } else {
+            self.mn[c - NZ]
         }
     }
 
@@ -371,7 +405,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         match (a < NZ, b < NZ) {
             (true, true) => self.lc[a.min(b)][a.max(b)] / (self.rn[a] * self.rn[b]),
             (true, false) => self.pg[b - NZ][a] / self.rn[a],
-            _ => self.row_apply(qp, a, &self.pg[b - NZ]),
+            _ => self.row_value(qp, a, &self.pg[b - NZ]) / self.row_norm(a),
         }
     }
 
@@ -380,14 +414,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     /// the unconstrained minimiser `z_u` (the same for `≥`).
     #[inline]
     fn ldp_bound(&self, qp: &DenseQp<NZ, NM>, c: usize, upper: bool) -> f64 {
-        if c < NZ {
-            let b = if upper { qp.ub[c] } else { qp.lb[c] };
-            (b - self.zu[c]) / self.rn[c]
-        } else {
-            let g = c - NZ;
-            let b = if upper { qp.bu[g] } else { qp.bl[g] };
-            (b - self.a_dot(&qp.a, g, &self.zu)) / self.mn[g]
-        }
+        (Self::row_bound(qp, c, upper) - self.row_value(qp, c, &self.zu)) / self.row_norm(c)
     }
 
     fn set_flag(&mut self, c: usize, on: bool) {
@@ -595,12 +622,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         let mut worst = self.settings.primal_tol;
         let mut pick = None;
         for i in 0..self.n {
-            let zi = self.z[i];
-            let (excess, up) = if zi > qp.ub[i] {
-                (zi - qp.ub[i], true)
-            } else if zi < qp.lb[i] {
-                (qp.lb[i] - zi, false)
-            } else {
+            let Some((excess, up)) = excess(self.z[i], qp.lb[i], qp.ub[i]) else {
                 continue;
             };
             if self.in_ws_s[i] {
@@ -618,11 +640,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
                 continue;
             }
             let az = self.a_dot(&qp.a, g, &self.z);
-            let (excess, up) = if az > qp.bu[g] {
-                (az - qp.bu[g], true)
-            } else if az < qp.bl[g] {
-                (qp.bl[g] - az, false)
-            } else {
+            let Some((excess, up)) = excess(az, qp.bl[g], qp.bu[g]) else {
                 continue;
             };
             if self.in_ws_g[g] {
@@ -655,30 +673,23 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         }
         for i in 0..k {
             let c = self.ws[i];
+            let mu = self.lam[i] / self.row_norm(c);
             if c < NZ {
-                q[c] += self.lam[i] / self.rn[c];
+                q[c] += mu;
             } else {
-                let g = c - NZ;
-                axpy(self.lam[i] / self.mn[g], &qp.a[g][..n], &mut q[..n]);
+                axpy(mu, &qp.a[c - NZ][..n], &mut q[..n]);
             }
         }
         self.hinv_solve(&mut q);
         // K δλ = −(b − a·z + a·q) / ‖row‖ on the active side.
         for i in 0..k {
             let c = self.ws[i];
-            let (b, az, aq, nrm) = if c < NZ {
-                let b = if self.upper[i] { qp.ub[c] } else { qp.lb[c] };
-                (b, self.z[c], q[c], self.rn[c])
-            } else {
-                let g = c - NZ;
-                let b = if self.upper[i] { qp.bu[g] } else { qp.bl[g] };
-                (
-                    b,
-                    self.a_dot(&qp.a, g, &self.z),
-                    self.a_dot(&qp.a, g, &q),
-                    self.mn[g],
-                )
-            };
+            let b = Self::row_bound(qp, c, self.upper[i]);
+            let (az, aq, nrm) = (
+                self.row_value(qp, c, &self.z),
+                self.row_value(qp, c, &q),
+                self.row_norm(c),
+            );
             self.fwd[i] = -((b - az) / nrm + aq / nrm) - dot(&self.l[i][..i], &self.fwd[..i]);
         }
         self.reuse = 0;
@@ -704,10 +715,11 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         let inv = 1.0 / self.obj_scale;
         for i in 0..self.n_active {
             let c = self.ws[i];
+            let y = self.lam[i] / self.row_norm(c) * inv;
             if c < NZ {
-                self.y_s[c] = self.lam[i] / self.rn[c] * inv;
+                self.y_s[c] = y;
             } else {
-                self.y_g[c - NZ] = self.lam[i] / self.mn[c - NZ] * inv;
+                self.y_g[c - NZ] = y;
             }
         }
     }
@@ -780,7 +792,7 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
                 self.lc[i][j] = x * inv;
             }
         }
-        // Rows of `(s·H)⁻¹` are built lazily (see [`ActiveSet::build_hinv_row`]). The
+        // Rows of `(s·H)⁻¹` are built lazily (see [`ActiveSet::build_hinv_column`]). The
         // entries of `R⁻¹ = Lc⁻ᵀ` are bounded by `|Lc⁻¹| ≤ M(Lc)⁻¹` (M the comparison
         // matrix; Higham, Accuracy and Stability, Thm 8.12): `|(R⁻¹)_ij| ≤ y_j` with
         // `M(Lc) y = 1`, so every row of `R⁻¹` has norm at most `√Y`, `Y = Σ y_j²`.
@@ -880,14 +892,7 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
         // need their bounds in the least-distance problem; every other row is tested in
         // the QP's units.
         if self.phase == 1 {
-            for i in 0..n {
-                self.ensure_simple(i);
-            }
-            for i in 0..n {
-                for j in 0..i {
-                    self.lc[i][j] = self.lc[j][i];
-                }
-            }
+            self.complete_hinv();
         }
         self.phase = (self.phase + 1).min(2);
         let mut zu = [0.0; NZ];
@@ -969,6 +974,19 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
 
     fn solution(&self) -> &[f64; NZ] {
         &self.z
+    }
+}
+
+/// How far `val` lies outside `[lo, hi]` and on which side (`true`: above), or `None`
+/// inside (and for NaN).
+#[inline]
+fn excess(val: f64, lo: f64, hi: f64) -> Option<(f64, bool)> {
+    if val > hi {
+        Some((val - hi, true))
+    } else if val < lo {
+        Some((lo - val, false))
+    } else {
+        None
     }
 }
 
