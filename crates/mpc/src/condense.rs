@@ -211,15 +211,6 @@ impl<
         self.a = model.a;
         self.b = SMatrix::from_fn(|i, j| model.b[(i, j)] * su[j]);
         self.c = SMatrix::from_fn(|i, j| model.c[(i, j)] / sy[i]);
-        // Markov parameters and their running sums.
-        let mut apb = self.b;
-        let mut sum = SMatrix::<f64, NY, NU>::zeros();
-        for i in (0..N).take(self.horizon) {
-            self.markov[i] = self.c * apb;
-            sum += self.markov[i];
-            self.markov_sum[i] = sum;
-            apb = self.a * apb;
-        }
         self.build_hessian();
         self.build_rows();
         Ok(())
@@ -262,55 +253,60 @@ impl<
         }
     }
 
-    /// `H`'s output part, block `(jj, ii)` for `jj ≤ ii`:
-    /// `Σ_{k = ii}^{N−1} Γ_{k+1, jj}ᵀ Q_k Γ_{k+1, ii}`, with `Q_{N−1}` the terminal weight.
+    /// The Markov parameters `G_p`, their running sums `S_p` and `H`'s output part,
+    /// block `(jj, ii)` for `jj ≤ ii`: `Σ_{k = ii}^{N−1} Γ_{k+1, jj}ᵀ Q_k Γ_{k+1, ii}`,
+    /// with `Q_{N−1}` the terminal weight, in one pass over the horizon.
     ///
-    /// For two free moves the terms depend on `k` only through `p = k − ii` and the lag
-    /// `d = ii − jj` (`G_{p+d}ᵀ Q G_p`), so every block of one lag is a prefix of the
-    /// same running sum over `p`, closed by its terminal term: `O(N_u · N)` products
-    /// instead of `O(N · N_u²)`. Each block's terms are still added in the order of
-    /// `k`, so the result is the same to the last bit as summing block by block.
+    /// The pass carries the rows `c_p = C Aᵖ` (so `G_p = c_p B`). For two free moves
+    /// at lag `d = ii − jj`, `G_{p+d} = c_p A^d B`, so the block is
+    /// `(A^d B)ᵀ W_ii B` with the output Gramian of the steps after move `ii`,
+    /// `W_ii = Σ_{p < N−1−ii} c_pᵀ Q c_p + c_{N−1−ii}ᵀ Q_N c_{N−1−ii}`: a prefix of one
+    /// running sum, read as the pass reaches `p = N − 1 − ii`. The held last move's
+    /// column is `S_p` in place of `G_p`, so its blocks are `(A^d B)ᵀ V` with
+    /// `V = Σ_p c_pᵀ Q_p S_p`, and its diagonal block `Σ_p S_pᵀ Q_p S_p`. A step of
+    /// the pass costs `O(NY·NX²)`, whatever `N_u`; the blocks `O(N_u²·NX·NU²)` once.
     fn build_output_hessian(&mut self) {
         let (nc, nh) = (self.nc, self.horizon);
-        let (q, qt) = (self.q, self.q_terminal);
-        // Q G_p and Q_N G_p once (the same products every block would form).
-        let mut qg = [SMatrix::<f64, NY, NU>::zeros(); N];
-        let mut qtg = [SMatrix::<f64, NY, NU>::zeros(); N];
-        for p in 0..nh {
-            qg[p] = q * self.markov[p];
-            qtg[p] = qt * self.markov[p];
+        let (q, qt, a, b) = (self.q, self.q_terminal, self.a, self.b);
+        // A^d B for the lags d < N_u (N_u ≤ NZ).
+        let mut ab = [SMatrix::<f64, NX, NU>::zeros(); NZ];
+        ab[0] = b;
+        for d in 1..nc {
+            ab[d] = a * ab[d - 1];
         }
-        // Free moves jj ≤ ii < nc − 1, lag d = ii − jj.
-        for d in 0..nc.saturating_sub(1) {
-            let mut sum = SMatrix::<f64, NU, NU>::zeros();
-            // The block whose last (terminal) term is p has ii = N − 1 − p; it is a free
-            // move's block (d ≤ ii < nc − 1) for p from N − nc + 1 on.
-            let first_block = (nh + 1).saturating_sub(nc).min(nh - d);
-            for p in 0..first_block {
-                sum += self.markov[p + d].transpose() * qg[p];
-            }
-            for p in first_block..nh - d {
+        let mut c = self.c;
+        let mut sum = SMatrix::<f64, NY, NU>::zeros();
+        let mut w = SMatrix::<f64, NX, NX>::zeros();
+        let mut v = SMatrix::<f64, NX, NU>::zeros();
+        let mut held = SMatrix::<f64, NU, NU>::zeros();
+        // The free move ii's Gramian is complete at p = N − 1 − ii, ii ≤ N_u − 2.
+        let first_free = nh + 1 - nc;
+        for p in (0..N).take(nh) {
+            let g = c * b;
+            sum += g;
+            self.markov[p] = g;
+            self.markov_sum[p] = sum;
+            if p >= first_free {
                 let ii = nh - 1 - p;
-                let blk = sum + self.markov[p + d].transpose() * qtg[p];
-                self.add_block(ii - d, ii, &blk);
-                sum += self.markov[p + d].transpose() * qg[p];
+                let wb = (w + c.transpose() * (qt * c)) * b;
+                for d in 0..=ii {
+                    self.add_block(ii - d, ii, &(ab[d].tr_mul(&wb)));
+                }
             }
+            // The held move's column reaches the output at step p + N_u.
+            if p + nc <= nh {
+                let qs = if p + nc == nh { qt * sum } else { q * sum };
+                v += c.tr_mul(&qs);
+                held += sum.tr_mul(&qs);
+            }
+            w += c.tr_mul(&(q * c));
+            c *= a;
         }
-        // The last (held) move's column: Γ_{k+1, nc−1} = Σ_{i ≤ k−nc+1} G_i.
         let ii = nc - 1;
-        for p in 0..nh - ii {
-            let w = if p + ii + 1 == nh { &qt } else { &q };
-            qg[p] = w * self.markov_sum[p];
+        for d in 1..nc {
+            self.add_block(ii - d, ii, &(ab[d].tr_mul(&v)));
         }
-        for jj in 0..nc {
-            // Left factor Γ_{k+1, jj} for k = ii, …, N − 1.
-            let left = &self.gamma_column(jj)[ii - jj..];
-            let mut blk = SMatrix::<f64, NU, NU>::zeros();
-            for (l, g) in left.iter().zip(&qg[..nh - ii]) {
-                blk += l.transpose() * g;
-            }
-            self.add_block(jj, ii, &blk);
-        }
+        self.add_block(ii, ii, &held);
     }
 
     fn build_hessian(&mut self) {
@@ -581,9 +577,9 @@ mod tests {
     }
 
     #[test]
-    fn the_lag_sums_give_the_block_by_block_hessian_to_the_bit() {
+    fn the_gramian_pass_gives_the_block_by_block_hessian_and_the_markov_parameters() {
         let mut rng = Rng(7);
-        for nc in [1, 2, 5, 12] {
+        for (horizon, nc) in [(12, 1), (12, 2), (12, 5), (12, 12), (7, 3), (1, 1)] {
             let model = LinearModel::<3, 2, 2> {
                 a: SMatrix::from_fn(|_, _| rng.uniform(-0.6, 0.6)),
                 b: SMatrix::from_fn(|_, _| rng.uniform(-1.0, 1.0)),
@@ -595,27 +591,45 @@ mod tests {
                 r: SMatrix::from_diagonal_element(0.5),
                 r_delta: SMatrix::from_diagonal_element(0.2),
             };
-            let c: Condensed<3, 2, 2, 12, 24, 0> = Condensed::new(
-                &model,
-                &weights,
-                &Limits::default(),
-                &Scaling::default(),
-                12,
-                nc,
-            )
-            .unwrap();
+            let scaling = Scaling {
+                input: SVector::from([2.0, 0.5]),
+                output: SVector::from([3.0, 0.25]),
+            };
+            let c: Condensed<3, 2, 2, 12, 24, 0> =
+                Condensed::new(&model, &weights, &Limits::default(), &scaling, horizon, nc)
+                    .unwrap();
+            // G_p = C Aᵖ B by powers of A, in solver units.
+            let b = SMatrix::<f64, 3, 2>::from_fn(|i, j| model.b[(i, j)] * scaling.input[j]);
+            let cy = SMatrix::<f64, 2, 3>::from_fn(|i, j| model.c[(i, j)] / scaling.output[i]);
+            let mut power = SMatrix::<f64, 3, 3>::identity();
+            let mut sum = SMatrix::<f64, 2, 2>::zeros();
+            for p in 0..horizon {
+                let g = cy * power * b;
+                sum += g;
+                assert!(
+                    (c.markov[p] - g).amax() <= 1e-14 * g.amax().max(1.0),
+                    "G_{p}"
+                );
+                assert!((c.markov_sum[p] - sum).amax() <= 1e-14 * sum.amax().max(1.0));
+                power *= model.a;
+            }
             let reference = output_hessian_by_blocks(&c);
             let mut fresh = c.clone();
             for row in fresh.qp.h.iter_mut() {
                 row.fill(0.0);
             }
             fresh.build_output_hessian();
+            let scale = reference
+                .iter()
+                .flatten()
+                .fold(0.0f64, |m, v| m.max(v.abs()));
+            assert!(scale > 0.0);
             for i in 0..2 * nc {
                 for j in i..2 * nc {
-                    assert_eq!(
-                        fresh.qp.h[i][j].to_bits(),
-                        reference[i][j].to_bits(),
-                        "nc {nc}, ({i}, {j})"
+                    let (got, want) = (fresh.qp.h[i][j], reference[i][j]);
+                    assert!(
+                        (got - want).abs() <= 1e-13 * scale,
+                        "N {horizon}, N_u {nc}, ({i}, {j}): {got} vs {want}"
                     );
                 }
             }
