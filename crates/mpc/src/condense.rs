@@ -424,12 +424,25 @@ impl<
         for kk in 0..nh {
             self.error[kk] = self.q_at(kk) * (self.y_free[kk] - setpoint(kk).component_div(&sy));
         }
-        self.qp.f[..self.qp.n].fill(0.0);
-        for jj in 0..nc {
-            let mut fj = SVector::<f64, NU>::zeros();
-            for (g, e) in self.gamma_column(jj).iter().zip(&self.error[jj..nh]) {
-                fj += g.tr_mul(e);
+        // Step by step, every block at once: each f_jj still sums its terms in the order
+        // of kk, but the N_u sums are independent chains (one block at a time, each
+        // addition would wait on the one before).
+        let mut f = [SVector::<f64, NU>::zeros(); NZ];
+        let held = nc - 1;
+        for kk in 0..nh {
+            let e = &self.error[kk];
+            let free = kk.min(held);
+            for (jj, fj) in f[..free].iter_mut().enumerate() {
+                *fj += self.markov[kk - jj].tr_mul(e);
             }
+            if kk >= held {
+                f[held] += self.markov_sum[kk - held].tr_mul(e);
+            } else {
+                f[kk] += self.markov[0].tr_mul(e);
+            }
+        }
+        self.qp.f[..self.qp.n].fill(0.0);
+        for (jj, fj) in f[..nc].iter().enumerate() {
             for a in 0..NU {
                 self.qp.f[jj * NU + a] = fj[a];
             }
