@@ -14,8 +14,10 @@
 //!
 //! where `D` differences consecutive moves, `R̄` counts the held move `N − N_u + 1`
 //! times and `E₀` picks the first move. `H` and the constraint rows depend only on the
-//! model, weights and limits; a step recomputes the free response (`N` products with
-//! `A`), `f` and the bounds, in `O(N·N_u·NY·NU + N·NX²)` operations, and nothing else.
+//! model, weights and limits; a step recomputes the free response, `f` and the bounds,
+//! in `O(N·N_u·NY·NU + N·NY·NX)` operations for a drift held over the horizon (the free
+//! output at step `k` is `C Aᵏ x₀ + Σ_{i<k} C Aⁱ d`, by the rows `C Aᵏ` kept from
+//! condensing) or `O(N·N_u·NY·NU + N·NX²)` for a drift per step, and nothing else.
 //!
 //! Rows of the QP, in this order: rate limits `|ũ_j − ũ_{j−1}| ≤ δ̃` for
 //! `j = 1 … N_u−1` (inputs with a finite limit only), then soft output bounds for
@@ -23,6 +25,7 @@
 //! `y_k + ε ≥ y_min`. The first move's rate limit is folded into its simple bounds.
 
 use crate::error::MpcError;
+use crate::mpc::Preview;
 use crate::problem::{Limits, LinearModel, Scaling, Weights};
 use crate::qp::DenseQp;
 use nalgebra::{SMatrix, SVector};
@@ -66,6 +69,10 @@ pub struct Condensed<
     m_rate: usize,
     markov: [SMatrix<f64, NY, NU>; N],
     markov_sum: [SMatrix<f64, NY, NU>; N],
+    /// `C A^{k+1}`: the free output at step `k + 1` is `rows[k] x₀` plus the drift's part.
+    rows: [SMatrix<f64, NY, NX>; N],
+    /// `Σ_{i ≤ k} C Aⁱ`: a drift held over the horizon adds `row_sums[k] d` to that output.
+    row_sums: [SMatrix<f64, NY, NX>; N],
     y_free: [SVector<f64, NY>; N],
     /// Weighted output errors of the free response, `Q_k (y_free,k − r_k)` (scaled).
     error: [SVector<f64, NY>; N],
@@ -116,6 +123,8 @@ impl<
             m_rate: 0,
             markov: [SMatrix::zeros(); N],
             markov_sum: [SMatrix::zeros(); N],
+            rows: [SMatrix::zeros(); N],
+            row_sums: [SMatrix::zeros(); N],
             y_free: [SVector::zeros(); N],
             error: [SVector::zeros(); N],
             qp: DenseQp::new(),
@@ -276,6 +285,7 @@ impl<
         }
         let mut c = self.c;
         let mut sum = SMatrix::<f64, NY, NU>::zeros();
+        let mut row_sum = SMatrix::<f64, NY, NX>::zeros();
         let mut w = SMatrix::<f64, NX, NX>::zeros();
         let mut v = SMatrix::<f64, NX, NU>::zeros();
         let mut held = SMatrix::<f64, NU, NU>::zeros();
@@ -300,7 +310,10 @@ impl<
                 held += sum.tr_mul(&qs);
             }
             w += c.tr_mul(&(q * c));
+            row_sum += c;
+            self.row_sums[p] = row_sum;
             c *= a;
+            self.rows[p] = c;
         }
         let ii = nc - 1;
         for d in 1..nc {
@@ -409,15 +422,25 @@ impl<
         x0: &SVector<f64, NX>,
         u_prev: &SVector<f64, NU>,
         setpoint: impl Fn(usize) -> SVector<f64, NY>,
-        disturbance: impl Fn(usize) -> SVector<f64, NX>,
+        disturbance: &Preview<'_, SVector<f64, NX>, N>,
     ) {
         let nc = self.nc;
         let sy = self.scaling.output;
-        // Free response.
-        let mut x = *x0;
-        for kk in (0..N).take(self.horizon) {
-            x = self.a * x + disturbance(kk);
-            self.y_free[kk] = self.c * x;
+        // Free response: a drift held over the horizon by the rows of the condensing
+        // pass, every step independent of the others; a drift per step by the recursion.
+        match disturbance {
+            Preview::Held(d) => {
+                for kk in (0..N).take(self.horizon) {
+                    self.y_free[kk] = self.rows[kk] * x0 + self.row_sums[kk] * d;
+                }
+            }
+            Preview::Sequence(d) => {
+                let mut x = *x0;
+                for kk in (0..N).take(self.horizon) {
+                    x = self.a * x + d[kk];
+                    self.y_free[kk] = self.c * x;
+                }
+            }
         }
         // Linear term: f_jj = Σ_{kk ≥ jj} Γ_{kk+1, jj}ᵀ e_kk, summed over kk in order.
         let nh = self.horizon;
@@ -646,6 +669,53 @@ mod tests {
                     );
                 }
             }
+        }
+    }
+
+    #[test]
+    fn a_held_drift_gives_the_free_response_of_the_recursion() {
+        let mut rng = Rng(11);
+        let model = LinearModel::<4, 2, 1> {
+            a: SMatrix::from_fn(|i, j| if i == j { 0.97 } else { rng.uniform(-0.2, 0.2) }),
+            b: SMatrix::from_fn(|_, _| rng.uniform(-1.0, 1.0)),
+            c: SMatrix::from_fn(|_, _| rng.uniform(-1.0, 1.0)),
+        };
+        let scaling = Scaling {
+            input: SVector::from([2.0, 0.5]),
+            output: SVector::from([0.25]),
+        };
+        let mut c: Condensed<4, 2, 1, 40, 20, 0> = Condensed::new(
+            &model,
+            &Weights {
+                q: SMatrix::from_diagonal_element(2.0),
+                q_terminal: None,
+                r: SMatrix::from_diagonal_element(0.5),
+                r_delta: SMatrix::from_diagonal_element(0.2),
+            },
+            &Limits::default(),
+            &scaling,
+            40,
+            10,
+        )
+        .unwrap();
+        let x0 = SVector::<f64, 4>::from_fn(|_, _| rng.uniform(-1.0, 1.0));
+        let d = SVector::<f64, 4>::from_fn(|_, _| rng.uniform(-0.1, 0.1));
+        let u_prev = SVector::<f64, 2>::zeros();
+        let sp = |_| SVector::<f64, 1>::new(0.3);
+        c.update(&x0, &u_prev, sp, &Preview::Held(d));
+        let (held_y, held_f) = (c.y_free, c.qp.f);
+        let ds = [d; 40];
+        c.update(&x0, &u_prev, sp, &Preview::Sequence(&ds));
+        let scale = c.y_free.iter().fold(0.0f64, |m, y| m.max(y[0].abs()));
+        for k in 0..40 {
+            assert!(
+                (held_y[k] - c.y_free[k]).amax() <= 1e-13 * scale,
+                "step {k}"
+            );
+        }
+        let fscale = c.qp.f.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for (a, b) in held_f.iter().zip(&c.qp.f) {
+            assert!((a - b).abs() <= 1e-12 * fscale);
         }
     }
 }

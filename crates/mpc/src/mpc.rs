@@ -237,7 +237,7 @@ where
             };
         }
         self.condensed
-            .update(x0, u_prev, |k| setpoint.at(k), |k| disturbance.at(k));
+            .update(x0, u_prev, |k| setpoint.at(k), &disturbance);
         let info = self.solver.solve(&self.condensed.qp);
         let u = self
             .condensed
