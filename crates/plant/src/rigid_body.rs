@@ -360,14 +360,89 @@ impl<const N: usize> SerialChain<N> {
         // The joints' rotations once, shared by Newton–Euler and the mass matrix.
         let local = self.local_rotations(q);
         let bias = self.inverse_dynamics_with(&local, qd, &SVector::zeros(), true);
-        let chol = self.mass_matrix_with(&self.poses_with(&local)).cholesky()?;
-        Some(chol.solve(&(tau - bias)))
+        solve_spd(
+            &self.mass_matrix_with(&self.poses_with(&local)),
+            &(tau - bias),
+        )
     }
+}
+
+/// `M⁻¹ b` for a symmetric positive definite `M` by its Cholesky factor `M = L Lᵀ`
+/// (lower triangle read), `None` if `M` is not positive definite. nalgebra's
+/// `Cholesky` computes the same factor with bookkeeping that, at a chain's size, costs
+/// more than the arithmetic.
+fn solve_spd<const N: usize>(
+    m: &SMatrix<f64, N, N>,
+    b: &SVector<f64, N>,
+) -> Option<SVector<f64, N>> {
+    let mut l = [[0.0; N]; N];
+    for j in 0..N {
+        let mut d = m[(j, j)];
+        for k in 0..j {
+            d -= l[j][k] * l[j][k];
+        }
+        if d.is_nan() || d <= 0.0 {
+            return None;
+        }
+        let ljj = libm::sqrt(d);
+        l[j][j] = ljj;
+        for i in j + 1..N {
+            let mut v = m[(i, j)];
+            for k in 0..j {
+                v -= l[i][k] * l[j][k];
+            }
+            l[i][j] = v / ljj;
+        }
+    }
+    // L y = b, then Lᵀ x = y.
+    let mut x = *b;
+    for i in 0..N {
+        for k in 0..i {
+            x[i] -= l[i][k] * x[k];
+        }
+        x[i] /= l[i][i];
+    }
+    for i in (0..N).rev() {
+        for k in i + 1..N {
+            x[i] -= l[k][i] * x[k];
+        }
+        x[i] /= l[i][i];
+    }
+    Some(x)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The Cholesky solve is nalgebra's to rounding on random SPD matrices, and refuses
+    /// an indefinite one.
+    #[test]
+    fn solve_spd_is_the_cholesky_solve() {
+        let mut seed = 1u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for _ in 0..200 {
+            let g = SMatrix::<f64, 4, 4>::from_fn(|_, _| next());
+            let m = g * g.transpose() + SMatrix::<f64, 4, 4>::identity() * 0.05;
+            let b = SVector::<f64, 4>::from_fn(|_, _| next());
+            let want = m.cholesky().unwrap().solve(&b);
+            let got = solve_spd(&m, &b).unwrap();
+            assert!(
+                (got - want).amax() <= 1e-12 * want.amax(),
+                "{got} vs {want}"
+            );
+            assert!((m * got - b).amax() <= 1e-12);
+        }
+        let indefinite = SMatrix::<f64, 2, 2>::new(1.0, 2.0, 2.0, 1.0);
+        assert!(solve_spd(&indefinite, &SVector::<f64, 2>::new(1.0, 0.0)).is_none());
+        let nan = SMatrix::<f64, 2, 2>::new(f64::NAN, 0.0, 0.0, 1.0);
+        assert!(solve_spd(&nan, &SVector::<f64, 2>::new(1.0, 0.0)).is_none());
+    }
 
     /// The rotation about z without its zero products is the general product to the
     /// bit (as numbers: a zero may differ in sign only), over a sweep of angles and a
