@@ -15,9 +15,7 @@
 //! where `D` differences consecutive moves, `R̄` counts the held move `N − N_u + 1`
 //! times and `E₀` picks the first move. `H` and the constraint rows depend only on the
 //! model, weights and limits; a step recomputes the free response, `f` and the bounds,
-//! in `O(N·N_u·NY·NU + N·NY·NX)` operations for a drift held over the horizon (the free
-//! output at step `k` is `C Aᵏ x₀ + Σ_{i<k} C Aⁱ d`, by the rows `C Aᵏ` kept from
-//! condensing) or `O(N·N_u·NY·NU + N·NX²)` for a drift per step, and nothing else.
+//! in `O(N·N_u·NY·NU + N·NX²)` operations, and nothing else.
 //!
 //! Rows of the QP, in this order: rate limits `|ũ_j − ũ_{j−1}| ≤ δ̃` for
 //! `j = 1 … N_u−1` (inputs with a finite limit only), then soft output bounds for
@@ -69,10 +67,6 @@ pub struct Condensed<
     m_rate: usize,
     markov: [SMatrix<f64, NY, NU>; N],
     markov_sum: [SMatrix<f64, NY, NU>; N],
-    /// `C A^{k+1}`: the free output at step `k + 1` is `rows[k] x₀` plus the drift's part.
-    rows: [SMatrix<f64, NY, NX>; N],
-    /// `Σ_{i ≤ k} C Aⁱ`: a drift held over the horizon adds `row_sums[k] d` to that output.
-    row_sums: [SMatrix<f64, NY, NX>; N],
     y_free: [SVector<f64, NY>; N],
     /// Weighted output errors of the free response, `Q_k (y_free,k − r_k)` (scaled).
     error: [SVector<f64, NY>; N],
@@ -123,8 +117,6 @@ impl<
             m_rate: 0,
             markov: [SMatrix::zeros(); N],
             markov_sum: [SMatrix::zeros(); N],
-            rows: [SMatrix::zeros(); N],
-            row_sums: [SMatrix::zeros(); N],
             y_free: [SVector::zeros(); N],
             error: [SVector::zeros(); N],
             qp: DenseQp::new(),
@@ -285,7 +277,6 @@ impl<
         }
         let mut c = self.c;
         let mut sum = SMatrix::<f64, NY, NU>::zeros();
-        let mut row_sum = SMatrix::<f64, NY, NX>::zeros();
         let mut w = SMatrix::<f64, NX, NX>::zeros();
         let mut v = SMatrix::<f64, NX, NU>::zeros();
         let mut held = SMatrix::<f64, NU, NU>::zeros();
@@ -310,10 +301,7 @@ impl<
                 held += sum.tr_mul(&qs);
             }
             w += c.tr_mul(&(q * c));
-            row_sum += c;
-            self.row_sums[p] = row_sum;
             c *= a;
-            self.rows[p] = c;
         }
         let ii = nc - 1;
         for d in 1..nc {
@@ -426,12 +414,30 @@ impl<
     ) {
         let nc = self.nc;
         let sy = self.scaling.output;
-        // Free response: a drift held over the horizon by the rows of the condensing
-        // pass, every step independent of the others; a drift per step by the recursion.
+        // Free response. A drift held over the horizon: four interleaved recursions
+        // `x_{k+4} = A⁴ x_k + (I + A + A² + A³) d` after the first four steps, so
+        // that each step waits on the one four back, not on the one before.
         match disturbance {
             Preview::Held(d) => {
-                for kk in (0..N).take(self.horizon) {
-                    self.y_free[kk] = self.rows[kk] * x0 + self.row_sums[kk] * d;
+                let nh = self.horizon;
+                let mut x = *x0;
+                let mut lanes = [SVector::<f64, NX>::zeros(); 4];
+                for (kk, lane) in lanes.iter_mut().enumerate().take(nh) {
+                    x = self.a * x + d;
+                    *lane = x;
+                    self.y_free[kk] = self.c * x;
+                }
+                let a2 = self.a * self.a;
+                let a4 = a2 * a2;
+                let d2 = d + self.a * d;
+                let d4 = d2 + a2 * d2;
+                for base in (4..nh).step_by(4) {
+                    for (j, lane) in lanes.iter_mut().enumerate() {
+                        if base + j < nh {
+                            *lane = a4 * *lane + d4;
+                            self.y_free[base + j] = self.c * *lane;
+                        }
+                    }
                 }
             }
             Preview::Sequence(d) => {

@@ -364,8 +364,8 @@ impl Controller<NY, NU, NR> for GrubPidStack {
 /// the last held to the end of the 20-step horizon. Measured on the shipped Grub
 /// scenarios against all 20 moves free: RMS errors within 0.1 %, q_goal errors within
 /// 0.001°, rise times equal (every figure the README prints but one q_goal, 0.107° →
-/// 0.108°, unchanged), with half the QP's variables and 38 % of its memory
-/// (`softctl_mpc::GrubMpc`: 39 368 B, 104 712 B with 20 free moves).
+/// 0.108°, unchanged), with half the QP's variables and 37 % of its memory
+/// (`softctl_mpc::GrubMpc`: 38 088 B, 103 432 B with 20 free moves).
 pub const CONTROL_HORIZON: usize = 10;
 
 /// MRAC of the Grub: Eq 13's six parameters, one joint.
