@@ -14,8 +14,8 @@
 //!
 //! where `D` differences consecutive moves, `R̄` counts the held move `N − N_u + 1`
 //! times and `E₀` picks the first move. `H` and the constraint rows depend only on the
-//! model, weights and limits; a step recomputes the free response, `f` and the bounds,
-//! in `O(N·N_u·NY·NU + N·NX²)` operations, and nothing else.
+//! model, weights and limits; a step recomputes the free response (`N` products with
+//! `A`), `f` and the bounds, in `O(N·N_u·NY·NU + N·NX²)` operations, and nothing else.
 //!
 //! Rows of the QP, in this order: rate limits `|ũ_j − ũ_{j−1}| ≤ δ̃` for
 //! `j = 1 … N_u−1` (inputs with a finite limit only), then soft output bounds for
@@ -417,9 +417,9 @@ impl<
         // Free response. A drift held over the horizon: four interleaved recursions
         // `x_{k+4} = A⁴ x_k + (I + A + A² + A³) d` after the first four steps, so
         // that each step waits on the one four back, not on the one before.
+        let nh = self.horizon;
         match disturbance {
             Preview::Held(d) => {
-                let nh = self.horizon;
                 let mut x = *x0;
                 let mut lanes = [SVector::<f64, NX>::zeros(); 4];
                 for (kk, lane) in lanes.iter_mut().enumerate().take(nh) {
@@ -431,47 +431,33 @@ impl<
                 let a4 = a2 * a2;
                 let d2 = d + self.a * d;
                 let d4 = d2 + a2 * d2;
-                for base in (4..nh).step_by(4) {
-                    for (j, lane) in lanes.iter_mut().enumerate() {
-                        if base + j < nh {
-                            *lane = a4 * *lane + d4;
-                            self.y_free[base + j] = self.c * *lane;
-                        }
+                let mut base = 4;
+                while base < nh {
+                    for (j, lane) in lanes.iter_mut().enumerate().take(nh - base) {
+                        *lane = a4 * *lane + d4;
+                        self.y_free[base + j] = self.c * *lane;
                     }
+                    base += 4;
                 }
             }
             Preview::Sequence(d) => {
                 let mut x = *x0;
-                for kk in (0..N).take(self.horizon) {
+                for kk in (0..N).take(nh) {
                     x = self.a * x + d[kk];
                     self.y_free[kk] = self.c * x;
                 }
             }
         }
         // Linear term: f_jj = Σ_{kk ≥ jj} Γ_{kk+1, jj}ᵀ e_kk, summed over kk in order.
-        let nh = self.horizon;
         for kk in 0..nh {
             self.error[kk] = self.q_at(kk) * (self.y_free[kk] - setpoint(kk).component_div(&sy));
         }
-        // Step by step, every block at once: each f_jj still sums its terms in the order
-        // of kk, but the N_u sums are independent chains (one block at a time, each
-        // addition would wait on the one before).
-        let mut f = [SVector::<f64, NU>::zeros(); NZ];
-        let held = nc - 1;
-        for kk in 0..nh {
-            let e = &self.error[kk];
-            let free = kk.min(held);
-            for (jj, fj) in f[..free].iter_mut().enumerate() {
-                *fj += self.markov[kk - jj].tr_mul(e);
-            }
-            if kk >= held {
-                f[held] += self.markov_sum[kk - held].tr_mul(e);
-            } else {
-                f[kk] += self.markov[0].tr_mul(e);
-            }
-        }
         self.qp.f[..self.qp.n].fill(0.0);
-        for (jj, fj) in f[..nc].iter().enumerate() {
+        for jj in 0..nc {
+            let mut fj = SVector::<f64, NU>::zeros();
+            for (g, e) in self.gamma_column(jj).iter().zip(&self.error[jj..nh]) {
+                fj += g.tr_mul(e);
+            }
             for a in 0..NU {
                 self.qp.f[jj * NU + a] = fj[a];
             }
@@ -677,7 +663,6 @@ mod tests {
             }
         }
     }
-
     #[test]
     fn a_held_drift_gives_the_free_response_of_the_recursion() {
         let mut rng = Rng(11);
