@@ -28,6 +28,11 @@ use crate::problem::{Limits, LinearModel, Scaling, Weights};
 use crate::qp::DenseQp;
 use nalgebra::{SMatrix, SVector};
 
+/// Prediction horizons from which a held drift's free response runs in four lanes
+/// (chosen between the two measured cases: King Louie's N = 150 gains, the Grub's N = 20
+/// ran 2.6 % more instructions a step on the Cortex-M7).
+const LANES_FROM: usize = 32;
+
 /// The condensed QP of one MPC problem, with everything needed to refresh it each step.
 #[derive(Clone, Debug)]
 pub struct Condensed<
@@ -414,12 +419,13 @@ impl<
     ) {
         let nc = self.nc;
         let sy = self.scaling.output;
-        // Free response. A drift held over the horizon: four interleaved recursions
+        // Free response. A drift held over a long horizon: four interleaved recursions
         // `x_{k+4} = A⁴ x_k + (I + A + A² + A³) d` after the first four steps, so
-        // that each step waits on the one four back, not on the one before.
+        // that each step waits on the one four back, not on the one before (over a
+        // short one, forming A² and A⁴ costs more than the waits).
         let nh = self.horizon;
         match disturbance {
-            Preview::Held(d) => {
+            Preview::Held(d) if nh >= LANES_FROM => {
                 let mut x = *x0;
                 let mut lanes = [SVector::<f64, NX>::zeros(); 4];
                 for (kk, lane) in lanes.iter_mut().enumerate().take(nh) {
@@ -440,10 +446,10 @@ impl<
                     base += 4;
                 }
             }
-            Preview::Sequence(d) => {
+            _ => {
                 let mut x = *x0;
                 for kk in (0..N).take(nh) {
-                    x = self.a * x + d[kk];
+                    x = self.a * x + disturbance.at(kk);
                     self.y_free[kk] = self.c * x;
                 }
             }
