@@ -545,6 +545,33 @@ mod tests {
         assert!((m - chain.mass_matrix(&q)).abs().max() < 1e-12);
     }
 
+    /// The exact partials of M equal central differences of the CRBA (h = 1e-6, whose
+    /// own error is ≈ 1e-11 of M), and C q̇ from them equals Newton–Euler's Coriolis
+    /// torque to rounding, with 3 lb in the gripper.
+    #[test]
+    fn mass_matrix_partials_are_the_difference_quotients_and_give_rneas_coriolis() {
+        let mut arm = KingLouie::default();
+        arm.set_payload(3.0 * 0.453_592_37);
+        let chain = arm.chain();
+        let mut rng = Rng::new(5);
+        for _ in 0..20 {
+            let q = random_q(&mut rng);
+            let qd = random_q(&mut rng);
+            let d = chain.mass_matrix_partials(&q);
+            let scale = chain.mass_matrix(&q).abs().max();
+            for (k, dk) in d.iter().enumerate() {
+                let (mut qp, mut qm) = (q, q);
+                qp[k] += 1e-6;
+                qm[k] -= 1e-6;
+                let fd = (chain.mass_matrix(&qp) - chain.mass_matrix(&qm)) / 2e-6;
+                assert!((dk - fd).abs().max() < 1e-8 * scale, "∂M/∂q_{k}");
+            }
+            let c = chain.coriolis_matrix(&q, &qd);
+            let rnea = chain.coriolis_torque(&q, &qd);
+            assert!((c * qd - rnea).abs().max() < 1e-12 * rnea.abs().max().max(1e-3));
+        }
+    }
+
     #[test]
     fn mdot_minus_two_c_is_skew_and_c_qdot_matches_rnea() {
         let arm = KingLouie::default();

@@ -278,10 +278,12 @@ impl<const N: usize> SerialChain<N> {
         self.mass_matrix_with(&self.poses(q))
     }
 
-    /// [`Self::mass_matrix`] from the poses at `q`.
-    fn mass_matrix_with(&self, poses: &ChainPoses<N>) -> SMatrix<f64, N, N> {
-        // Composite body of links i..N in base coordinates: mass, first moment
-        // (mass · centre of mass), and inertia about the base origin.
+    /// Composite bodies `i..N` in base coordinates at `poses`: mass, first moment
+    /// (mass · centre of mass) and inertia about the base origin.
+    fn composites(
+        &self,
+        poses: &ChainPoses<N>,
+    ) -> ([f64; N], [Vector3<f64>; N], [Matrix3<f64>; N]) {
         let mut m = [0.0; N];
         let mut h = [Vector3::zeros(); N];
         let mut ib = [Matrix3::zeros(); N];
@@ -300,6 +302,12 @@ impl<const N: usize> SerialChain<N> {
                 ib[i] += ib[i + 1];
             }
         }
+        (m, h, ib)
+    }
+
+    /// [`Self::mass_matrix`] from the poses at `q`.
+    fn mass_matrix_with(&self, poses: &ChainPoses<N>) -> SMatrix<f64, N, N> {
+        let (m, h, ib) = self.composites(poses);
         let mut mm = SMatrix::<f64, N, N>::zeros();
         // Every joint's axis in base coordinates, once.
         let z: [Vector3<f64>; N] =
@@ -324,18 +332,61 @@ impl<const N: usize> SerialChain<N> {
         mm
     }
 
-    /// Christoffel-symbol Coriolis matrix,
-    /// `C_kj = Σ_i ½ (∂M_kj/∂q_i + ∂M_ki/∂q_j − ∂M_ij/∂q_k) q̇_i`, with the partial
-    /// derivatives of `M` by central differences (h = 1e-6, error ≈ 1e-11).
-    pub fn coriolis_matrix(&self, q: &SVector<f64, N>, qd: &SVector<f64, N>) -> SMatrix<f64, N, N> {
-        let h = 1e-6;
-        let mut dm = [SMatrix::<f64, N, N>::zeros(); N];
-        for i in 0..N {
-            let (mut qp, mut qm) = (*q, *q);
-            qp[i] += h;
-            qm[i] -= h;
-            dm[i] = (self.mass_matrix(&qp) - self.mass_matrix(&qm)) / (2.0 * h);
+    /// The partial derivatives `∂M/∂q_k` of the mass matrix, exactly, for every joint
+    /// `k`.
+    ///
+    /// In spatial (Plücker) vectors about the base origin, `M_ij = S_iᵀ I_jᶜ S_j` for
+    /// `i ≤ j`, with `S_i = (z_i, o_i × z_i)` joint `i`'s axis and `I_jᶜ` the composite
+    /// inertia of links `j..N`. Turning joint `k` turns links `k..N` rigidly about
+    /// `S_k`: a motion vector on them changes by `S_k × S`, a force by `S_k ×* F`, an
+    /// inertia by `S_k ×* I − I S_k ×`. So `∂M_ij/∂q_k` is 0 for `k ≤ i` (everything in
+    /// the product turns together), `S_i · (S_k ×* I_jᶜ S_j)` for `i < k ≤ j`, and
+    /// `S_i · (S_k ×* I_kᶜ S_j) − S_i · I_kᶜ (S_k × S_j)` for `k > j`, where only the
+    /// links from `k` on move.
+    pub fn mass_matrix_partials(&self, q: &SVector<f64, N>) -> [SMatrix<f64, N, N>; N] {
+        let poses = self.poses(q);
+        let (m, h, ib) = self.composites(&poses);
+        // Spatial axes (ω, v) and the composite inertias applied to a motion (ω, v):
+        // the force (n, f) = (I ω + h × v, m v + ω × h), about the base origin.
+        let w: [Vector3<f64>; N] =
+            core::array::from_fn(|i| poses.rotation[i] * self.joints[i].axis);
+        let axis = |i: usize| (w[i], poses.origin[i].cross(&w[i]));
+        let inertia = |j: usize, (om, v): (Vector3<f64>, Vector3<f64>)| {
+            (ib[j] * om + h[j].cross(&v), v * m[j] + om.cross(&h[j]))
+        };
+        type Spatial = (Vector3<f64>, Vector3<f64>);
+        let cross_motion =
+            |(w1, v1): Spatial, (w2, v2): Spatial| (w1.cross(&w2), w1.cross(&v2) + v1.cross(&w2));
+        let cross_force =
+            |(w1, v1): Spatial, (n, f): Spatial| (w1.cross(&n) + v1.cross(&f), w1.cross(&f));
+        let dot = |(om, v): Spatial, (n, f): Spatial| om.dot(&n) + v.dot(&f);
+        let mut d = [SMatrix::<f64, N, N>::zeros(); N];
+        for j in 0..N {
+            let sj = axis(j);
+            let fj = inertia(j, sj);
+            for i in 0..=j {
+                let si = axis(i);
+                for (k, dk) in d.iter_mut().enumerate().skip(i + 1) {
+                    let sk = axis(k);
+                    let val = if k <= j {
+                        dot(si, cross_force(sk, fj))
+                    } else {
+                        dot(si, cross_force(sk, inertia(k, sj)))
+                            - dot(si, inertia(k, cross_motion(sk, sj)))
+                    };
+                    dk[(i, j)] = val;
+                    dk[(j, i)] = val;
+                }
+            }
         }
+        d
+    }
+
+    /// Christoffel-symbol Coriolis matrix,
+    /// `C_kj = Σ_i ½ (∂M_kj/∂q_i + ∂M_ki/∂q_j − ∂M_ij/∂q_k) q̇_i`, from the exact
+    /// partial derivatives of [`Self::mass_matrix_partials`].
+    pub fn coriolis_matrix(&self, q: &SVector<f64, N>, qd: &SVector<f64, N>) -> SMatrix<f64, N, N> {
+        let dm = self.mass_matrix_partials(q);
         let mut c = SMatrix::<f64, N, N>::zeros();
         for k in 0..N {
             for j in 0..N {
