@@ -394,18 +394,11 @@ impl KingLouie {
 }
 
 impl KingLouie {
-    /// `∂g_i/∂q_i` of the model's gravity torque at `x`'s angles, N·m/rad (central
-    /// differences, step 1e-5 rad: the truncation error, of order `h² g'''`, is below
-    /// 1e-9 of `g`).
+    /// `∂g_i/∂q_i` of the model's gravity torque at `x`'s angles, N·m/rad, exactly
+    /// ([`SerialChain::gravity_slopes`]).
     pub fn gravity_slopes(&self, x: &SVector<f64, STATES>) -> SVector<f64, JOINTS> {
-        const H: f64 = 1e-5;
-        let q = x.fixed_rows::<JOINTS>(JOINTS).into_owned();
-        SVector::<f64, JOINTS>::from_fn(|i, _| {
-            let (mut up, mut down) = (q, q);
-            up[i] += H;
-            down[i] -= H;
-            (self.loaded.gravity(&up)[i] - self.loaded.gravity(&down)[i]) / (2.0 * H)
-        })
+        self.loaded
+            .gravity_slopes(&x.fixed_rows::<JOINTS>(JOINTS).into_owned())
     }
 
     /// Writes the arm (with the current payload merged into link 4) as URDF text.
@@ -569,6 +562,33 @@ mod tests {
             let c = chain.coriolis_matrix(&q, &qd);
             let rnea = chain.coriolis_torque(&q, &qd);
             assert!((c * qd - rnea).abs().max() < 1e-12 * rnea.abs().max().max(1e-3));
+        }
+    }
+
+    /// The exact gravity slopes equal central differences of Newton–Euler's gravity
+    /// torque (step 1e-5 rad, truncation error below 1e-9 of g), with 3 lb held.
+    #[test]
+    fn gravity_slopes_are_the_difference_quotients() {
+        let mut arm = KingLouie::default();
+        arm.set_payload(3.0 * 0.453_592_37);
+        let mut rng = Rng::new(6);
+        for _ in 0..20 {
+            let q = random_q(&mut rng);
+            let mut x = SVector::<f64, STATES>::zeros();
+            x.fixed_rows_mut::<JOINTS>(JOINTS).copy_from(&q);
+            let slopes = arm.gravity_slopes(&x);
+            let scale = arm.chain().gravity(&q).abs().max().max(1.0);
+            for i in 0..JOINTS {
+                let (mut up, mut down) = (q, q);
+                up[i] += 1e-5;
+                down[i] -= 1e-5;
+                let fd = (arm.chain().gravity(&up)[i] - arm.chain().gravity(&down)[i]) / 2e-5;
+                assert!(
+                    (slopes[i] - fd).abs() < 1e-8 * scale,
+                    "joint {i}: {} vs {fd}",
+                    slopes[i]
+                );
+            }
         }
     }
 

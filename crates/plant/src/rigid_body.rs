@@ -268,6 +268,26 @@ impl<const N: usize> SerialChain<N> {
         self.inverse_dynamics(q, &z, &z, true)
     }
 
+    /// `∂g_i/∂q_i` for every joint `i`, exactly: with `V = −Σ m_l g⃗·c_l`,
+    /// `g_i = −g⃗·(z_i × p_i)` where `p_i = h_i − m_i o_i` is the first moment of links
+    /// `i..N` about joint `i`'s origin; turning joint `i` turns `p_i` by `z_i × p_i`
+    /// and moves neither `z_i` nor `o_i`, so `∂g_i/∂q_i = −g⃗·(z_i × (z_i × p_i))`.
+    pub fn gravity_slopes(&self, q: &SVector<f64, N>) -> SVector<f64, N> {
+        let poses = self.poses(q);
+        let mut slopes = SVector::<f64, N>::zeros();
+        let (mut mass, mut moment) = (0.0, Vector3::zeros());
+        for i in (0..N).rev() {
+            let l = &self.links[i];
+            let r = poses.rotation[i];
+            mass += l.mass;
+            moment += (poses.origin[i] + r * l.com) * l.mass;
+            let z = r * self.joints[i].axis;
+            let p = moment - poses.origin[i] * mass;
+            slopes[i] = -self.gravity.dot(&z.cross(&z.cross(&p)));
+        }
+        slopes
+    }
+
     /// `C(q, q̇) q̇`: Coriolis and centrifugal torques.
     pub fn coriolis_torque(&self, q: &SVector<f64, N>, qd: &SVector<f64, N>) -> SVector<f64, N> {
         self.inverse_dynamics(q, qd, &SVector::zeros(), false)
