@@ -428,7 +428,7 @@ impl<
             Preview::Held(d) if nh >= LANES_FROM => {
                 let mut x = *x0;
                 let mut lanes = [SVector::<f64, NX>::zeros(); 4];
-                for (kk, lane) in lanes.iter_mut().enumerate().take(nh) {
+                for (kk, lane) in lanes.iter_mut().enumerate() {
                     x = self.a * x + d;
                     *lane = x;
                     self.y_free[kk] = self.c * x;
@@ -437,13 +437,11 @@ impl<
                 let a4 = a2 * a2;
                 let d2 = d + self.a * d;
                 let d4 = d2 + a2 * d2;
-                let mut base = 4;
-                while base < nh {
+                for base in (4..nh).step_by(4) {
                     for (j, lane) in lanes.iter_mut().enumerate().take(nh - base) {
                         *lane = a4 * *lane + d4;
                         self.y_free[base + j] = self.c * *lane;
                     }
-                    base += 4;
                 }
             }
             _ => {
@@ -669,6 +667,7 @@ mod tests {
             }
         }
     }
+
     #[test]
     fn a_held_drift_gives_the_free_response_of_the_recursion() {
         let mut rng = Rng(11);

@@ -274,18 +274,12 @@ impl<const N: usize> SerialChain<N> {
     /// and moves neither `z_i` nor `o_i`, so `∂g_i/∂q_i = −g⃗·(z_i × (z_i × p_i))`.
     pub fn gravity_slopes(&self, q: &SVector<f64, N>) -> SVector<f64, N> {
         let poses = self.poses(q);
-        let mut slopes = SVector::<f64, N>::zeros();
-        let (mut mass, mut moment) = (0.0, Vector3::zeros());
-        for i in (0..N).rev() {
-            let l = &self.links[i];
-            let r = poses.rotation[i];
-            mass += l.mass;
-            moment += (poses.origin[i] + r * l.com) * l.mass;
-            let z = r * self.joints[i].axis;
-            let p = moment - poses.origin[i] * mass;
-            slopes[i] = -self.gravity.dot(&z.cross(&z.cross(&p)));
-        }
-        slopes
+        let (m, h, _) = self.composites(&poses);
+        SVector::<f64, N>::from_fn(|i, _| {
+            let z = poses.rotation[i] * self.joints[i].axis;
+            let p = h[i] - poses.origin[i] * m[i];
+            -self.gravity.dot(&z.cross(&z.cross(&p)))
+        })
     }
 
     /// `C(q, q̇) q̇`: Coriolis and centrifugal torques.

@@ -77,11 +77,12 @@ fn the_padded_engine_is_the_controller_of_the_problems_own_size() {
     for t in 0..200 {
         let target = [0.3, -0.2, 0.6][t / 70];
         let reference = vec![target; 20];
+        let d = dis.d.as_slice().repeat(20);
         let info = engine.step(
             x.as_slice(),
             u.as_slice(),
             Signal::Sequence(&reference),
-            Signal::Held(dis.d.as_slice()),
+            Signal::Sequence(&d),
             &mut got,
         );
         let step = exact.step(
