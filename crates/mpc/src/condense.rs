@@ -14,8 +14,12 @@
 //!
 //! where `D` differences consecutive moves, `R̄` counts the held move `N − N_u + 1`
 //! times and `E₀` picks the first move. `H` and the constraint rows depend only on the
-//! model, weights and limits; a step recomputes the free response (`N` products with
-//! `A`), `f` and the bounds, in `O(N·N_u·NY·NU + N·NX²)` operations, and nothing else.
+//! model, weights and limits; a step recomputes `f` and the bounds, and nothing else.
+//! With soft output rows or a drift that varies over the horizon, it forms the free
+//! response (`N` products with `A`) and sums `f` over it, `O(N·N_u·NY·NU + N·NX²)`
+//! operations. Without soft rows and with a held drift, it reads `f` from gains the
+//! condensing pass leaves (`f = F_x x₀ + F_d d − P s_N` and a term per setpoint change
+//! in the horizon): `O(N_u·NU·NX + N·NY)`.
 //!
 //! Rows of the QP, in this order: rate limits `|ũ_j − ũ_{j−1}| ≤ δ̃` for
 //! `j = 1 … N_u−1` (inputs with a finite limit only), then soft output bounds for
@@ -28,10 +32,43 @@ use crate::problem::{Limits, LinearModel, Scaling, Weights};
 use crate::qp::DenseQp;
 use nalgebra::{SMatrix, SVector};
 
-/// Prediction horizons from which a held drift's free response runs in four lanes
-/// (chosen between the two measured cases: King Louie's N = 150 gains, the Grub's N = 20
-/// ran 2.6 % more instructions a step on the Cortex-M7).
-const LANES_FROM: usize = 32;
+/// `x y` by explicit loops: at a prediction's sizes nalgebra's general product costs
+/// several times its arithmetic, and condensing runs these once per horizon step.
+#[inline(always)]
+fn mul<const R: usize, const K: usize, const C: usize>(
+    x: &SMatrix<f64, R, K>,
+    y: &SMatrix<f64, K, C>,
+) -> SMatrix<f64, R, C> {
+    let mut out = SMatrix::<f64, R, C>::zeros();
+    for j in 0..C {
+        for i in 0..R {
+            let mut s = 0.0;
+            for k in 0..K {
+                s += x[(i, k)] * y[(k, j)];
+            }
+            out[(i, j)] = s;
+        }
+    }
+    out
+}
+
+/// `out += xᵀ y` by explicit loops (see [`mul`]).
+#[inline(always)]
+fn add_tr_mul<const K: usize, const R: usize, const C: usize>(
+    out: &mut SMatrix<f64, R, C>,
+    x: &SMatrix<f64, K, R>,
+    y: &SMatrix<f64, K, C>,
+) {
+    for j in 0..C {
+        for i in 0..R {
+            let mut s = 0.0;
+            for k in 0..K {
+                s += x[(k, i)] * y[(k, j)];
+            }
+            out[(i, j)] += s;
+        }
+    }
+}
 
 /// The condensed QP of one MPC problem, with everything needed to refresh it each step.
 #[derive(Clone, Debug)]
@@ -75,6 +112,16 @@ pub struct Condensed<
     y_free: [SVector<f64, NY>; N],
     /// Weighted output errors of the free response, `Q_k (y_free,k − r_k)` (scaled).
     error: [SVector<f64, NY>; N],
+    /// The linear term's gains on the state and on a held drift, one row per move
+    /// variable: `f = F_x x₀ + F_d d + (setpoint terms) − …` (see [`Self::update`]).
+    f_state: [[f64; NX]; NZ],
+    f_drift: [[f64; NX]; NZ],
+    /// `Σ_k Γ_{k+1, jj}ᵀ Q_k` over the whole column of move block `jj`, one row per
+    /// move variable: the linear term's gain on a setpoint held from `jj` on.
+    f_setpoint: [[f64; NY]; NZ],
+    /// `y_free` is not stored: the last update took the closed form from this state
+    /// and held drift (see [`Self::free_output`]).
+    free_from: Option<(SVector<f64, NX>, SVector<f64, NX>)>,
     /// The QP (`H`, `A` fixed between setups; `f` and bounds refreshed by `update`).
     pub(crate) qp: DenseQp<NZ, NM>,
 }
@@ -124,6 +171,10 @@ impl<
             markov_sum: [SMatrix::zeros(); N],
             y_free: [SVector::zeros(); N],
             error: [SVector::zeros(); N],
+            f_state: [[0.0; NX]; NZ],
+            f_drift: [[0.0; NX]; NZ],
+            f_setpoint: [[0.0; NY]; NZ],
+            free_from: None,
             qp: DenseQp::new(),
         };
         c.set_all(model, weights, limits, scaling, horizon, nc)?;
@@ -259,18 +310,27 @@ impl<
         }
     }
 
-    /// The Markov parameters `G_p`, their running sums `S_p` and `H`'s output part,
-    /// block `(jj, ii)` for `jj ≤ ii`: `Σ_{k = ii}^{N−1} Γ_{k+1, jj}ᵀ Q_k Γ_{k+1, ii}`,
-    /// with `Q_{N−1}` the terminal weight, in one pass over the horizon.
+    /// The Markov parameters `G_p`, their running sums `S_p`, `H`'s output part and
+    /// (without soft output rows) the linear term's gains, in one pass over the horizon.
     ///
-    /// The pass carries the rows `c_p = C Aᵖ` (so `G_p = c_p B`). For two free moves
-    /// at lag `d = ii − jj`, `G_{p+d} = c_p A^d B`, so the block is
-    /// `(A^d B)ᵀ W_ii B` with the output Gramian of the steps after move `ii`,
-    /// `W_ii = Σ_{p < N−1−ii} c_pᵀ Q c_p + c_{N−1−ii}ᵀ Q_N c_{N−1−ii}`: a prefix of one
-    /// running sum, read as the pass reaches `p = N − 1 − ii`. The held last move's
-    /// column is `S_p` in place of `G_p`, so its blocks are `(A^d B)ᵀ V` with
-    /// `V = Σ_p c_pᵀ Q_p S_p`, and its diagonal block `Σ_p S_pᵀ Q_p S_p`. A step of
-    /// the pass costs `O(NY·NX²)`, whatever `N_u`; the blocks `O(N_u²·NX·NU²)` once.
+    /// `H`'s output part is block `(jj, ii)` for `jj ≤ ii`:
+    /// `Σ_{k = ii}^{N−1} Γ_{k+1, jj}ᵀ Q_k Γ_{k+1, ii}`, with `Q_{N−1}` the terminal weight.
+    /// The pass carries the rows `c_p = C Aᵖ` (so `G_p = c_p B`). For two free moves at
+    /// lag `d = ii − jj`, `G_{p+d} = c_p A^d B`, so the block is `(A^d B)ᵀ W_ii B` with
+    /// the output Gramian of the steps after move `ii`,
+    /// `W_ii = Σ_{p < N−1−ii} c_pᵀ Q c_p + c_{N−1−ii}ᵀ Q_N c_{N−1−ii}`; its product with
+    /// `B`, `Σ c_pᵀ Q G_p`, is a prefix of one running sum, read as the pass reaches
+    /// `p = N − 1 − ii`. The held last move's column is `S_p` in place of `G_p`, so its
+    /// blocks are `(A^d B)ᵀ V` with `V = Σ_p c_pᵀ Q_p S_p`, and its diagonal block
+    /// `Σ_p S_pᵀ Q_p S_p`.
+    ///
+    /// The free response is `y^f_k = c_{k+1} x₀ + σ_k d` for a held drift `d`, with
+    /// `σ_k = Σ_{i ≤ k} c_i`, and `σ_{p+jj} = σ_{jj−1} + σ_p A^{jj}`, so the linear term's
+    /// gains come from the same prefixes: free move `jj` has `F_x = (W_jj B)ᵀ A^{jj+1}`,
+    /// `F_d = P_jj σ_{jj−1} + (Σ_p G_pᵀ Q_p σ_p) A^{jj}` and setpoint gain
+    /// `P_jj = Σ_p G_pᵀ Q_p` (sums to `p = N − 1 − jj`, the last with the terminal weight);
+    /// the held move the same with `S_p` for `G_p` (`F_x = Vᵀ A^{N_u}`). A step of the
+    /// pass costs `O(NY·NX²)`, whatever `N_u`; the blocks `O(N_u²·NX·NU²)` once.
     fn build_output_hessian(&mut self) {
         let (nc, nh) = (self.nc, self.horizon);
         let (q, qt, a, b) = (self.q, self.q_terminal, self.a, self.b);
@@ -280,39 +340,101 @@ impl<
         for d in 1..nc {
             ab[d] = a * ab[d - 1];
         }
-        let mut c = self.c;
-        let mut sum = SMatrix::<f64, NY, NU>::zeros();
-        let mut w = SMatrix::<f64, NX, NX>::zeros();
-        let mut v = SMatrix::<f64, NX, NU>::zeros();
-        let mut held = SMatrix::<f64, NU, NU>::zeros();
-        // The free move ii's Gramian is complete at p = N − 1 − ii, ii ≤ N_u − 2.
-        let first_free = nh + 1 - nc;
+        // The rows c_p = C Aᵖ, σ_p = Σ_{i ≤ p} c_i and the Markov parameters first, so
+        // that the sums below do not wait on the chain of products with A.
+        let mut rows = [SMatrix::<f64, NY, NX>::zeros(); N];
+        let mut sigmas = [SMatrix::<f64, NY, NX>::zeros(); N];
+        let (mut c, mut sigma) = (self.c, SMatrix::<f64, NY, NX>::zeros());
         for p in (0..N).take(nh) {
-            let g = c * b;
+            rows[p] = c;
+            sigma += c;
+            sigmas[p] = sigma;
+            c = mul(&c, &a);
+        }
+        let mut sum = SMatrix::<f64, NY, NU>::zeros();
+        for p in (0..N).take(nh) {
+            let g = mul(&rows[p], &b);
             sum += g;
             self.markov[p] = g;
             self.markov_sum[p] = sum;
-            if p >= first_free {
-                let ii = nh - 1 - p;
-                let wb = (w + c.transpose() * (qt * c)) * b;
-                for d in 0..=ii {
-                    self.add_block(ii - d, ii, &(ab[d].tr_mul(&wb)));
-                }
+        }
+        // The held move's column reaches the output at steps p + N_u ≤ N, the last
+        // with the terminal weight: V = Σ c_pᵀ Q_p S_p, its diagonal block
+        // Σ S_pᵀ Q_p S_p, Σ S_pᵀ Q_p and Σ S_pᵀ Q_p σ_p. The free move ii's sums
+        // Σ c_pᵀ Q G_p (= W_ii B) and Σ G_pᵀ Q σ_p are prefixes of running sums, closed
+        // by the terminal weight at p = N − 1 − ii (ii ≤ N_u − 2).
+        let first_free = nh + 1 - nc;
+        let mut v = SMatrix::<f64, NX, NU>::zeros();
+        let mut held = SMatrix::<f64, NU, NU>::zeros();
+        let mut held_setpoint = SMatrix::<f64, NU, NY>::zeros();
+        let mut held_drift = SMatrix::<f64, NU, NX>::zeros();
+        let mut wb = SMatrix::<f64, NX, NU>::zeros();
+        let mut drift = SMatrix::<f64, NU, NX>::zeros();
+        for p in 0..first_free {
+            let qs = mul(
+                if p + 1 == first_free { &qt } else { &q },
+                &self.markov_sum[p],
+            );
+            add_tr_mul(&mut v, &rows[p], &qs);
+            add_tr_mul(&mut held, &self.markov_sum[p], &qs);
+            held_setpoint += qs.transpose();
+            add_tr_mul(&mut held_drift, &qs, &sigmas[p]);
+            let qg = mul(&q, &self.markov[p]);
+            add_tr_mul(&mut wb, &rows[p], &qg);
+            add_tr_mul(&mut drift, &qg, &sigmas[p]);
+        }
+        let mut wb_of = [SMatrix::<f64, NX, NU>::zeros(); NZ];
+        let mut drift_of = [SMatrix::<f64, NU, NX>::zeros(); NZ];
+        let mut setpoint_of = [SMatrix::<f64, NU, NY>::zeros(); NZ];
+        for p in first_free..nh {
+            let ii = nh - 1 - p;
+            let g = self.markov[p];
+            let qtg = mul(&qt, &g);
+            let mut wbi = wb;
+            add_tr_mul(&mut wbi, &rows[p], &qtg);
+            for d in 0..=ii {
+                self.add_block(ii - d, ii, &(ab[d].tr_mul(&wbi)));
             }
-            // The held move's column reaches the output at step p + N_u.
-            if p + nc <= nh {
-                let qs = if p + nc == nh { qt * sum } else { q * sum };
-                v += c.tr_mul(&qs);
-                held += sum.tr_mul(&qs);
-            }
-            w += c.tr_mul(&(q * c));
-            c *= a;
+            wb_of[ii] = wbi;
+            drift_of[ii] = drift;
+            add_tr_mul(&mut drift_of[ii], &qtg, &sigmas[p]);
+            setpoint_of[ii] = (mul(&q, &(self.markov_sum[p] - g)) + qtg).transpose();
+            let qg = mul(&q, &g);
+            add_tr_mul(&mut wb, &rows[p], &qg);
+            add_tr_mul(&mut drift, &qg, &sigmas[p]);
         }
         let ii = nc - 1;
         for d in 1..nc {
             self.add_block(ii - d, ii, &(ab[d].tr_mul(&v)));
         }
         self.add_block(ii, ii, &held);
+        if self.ns > 0 {
+            return;
+        }
+        let mut power = SMatrix::<f64, NX, NX>::identity(); // A^jj
+        for jj in 0..nc {
+            let (state, drift_gain, setpoint_gain) = if jj + 1 < nc {
+                (wb_of[jj].transpose(), drift_of[jj], setpoint_of[jj])
+            } else {
+                (v.transpose(), held_drift, held_setpoint)
+            };
+            let mut f_drift = drift_gain * power;
+            if jj > 0 {
+                f_drift += setpoint_gain * sigmas[jj - 1];
+            }
+            power *= a;
+            let f_state = state * power;
+            for i in 0..NU {
+                let r = jj * NU + i;
+                for x in 0..NX {
+                    self.f_state[r][x] = f_state[(i, x)];
+                    self.f_drift[r][x] = f_drift[(i, x)];
+                }
+                for y in 0..NY {
+                    self.f_setpoint[r][y] = setpoint_gain[(i, y)];
+                }
+            }
+        }
     }
 
     fn build_hessian(&mut self) {
@@ -386,7 +508,8 @@ impl<
             }
         }
         // Soft output rows (bounds set per step).
-        for kk in (0..N).take(self.horizon) {
+        let soft_steps = if self.ns > 0 { self.horizon } else { 0 };
+        for kk in (0..N).take(soft_steps) {
             for j in 0..NY {
                 for (finite, eps_sign) in [
                     (self.y_max[j].is_finite(), -1.0),
@@ -419,53 +542,37 @@ impl<
     ) {
         let nc = self.nc;
         let sy = self.scaling.output;
-        // Free response. A drift held over a long horizon: four interleaved recursions
-        // `x_{k+4} = A⁴ x_k + (I + A + A² + A³) d` after the first four steps, so
-        // that each step waits on the one four back, not on the one before (over a
-        // short one, forming A² and A⁴ costs more than the waits).
         let nh = self.horizon;
         match disturbance {
-            Preview::Held(d) if nh >= LANES_FROM => {
-                let mut x = *x0;
-                let mut lanes = [SVector::<f64, NX>::zeros(); 4];
-                for (kk, lane) in lanes.iter_mut().enumerate() {
-                    x = self.a * x + d;
-                    *lane = x;
-                    self.y_free[kk] = self.c * x;
-                }
-                let a2 = self.a * self.a;
-                let a4 = a2 * a2;
-                let d2 = d + self.a * d;
-                let d4 = d2 + a2 * d2;
-                for base in (4..nh).step_by(4) {
-                    for (j, lane) in lanes.iter_mut().enumerate().take(nh - base) {
-                        *lane = a4 * *lane + d4;
-                        self.y_free[base + j] = self.c * *lane;
-                    }
-                }
+            Preview::Held(d) if self.ns == 0 => {
+                self.closed_linear_term(x0, d, setpoint);
+                self.free_from = Some((*x0, *d));
             }
             _ => {
+                // Free response, then f_jj = Σ_{kk ≥ jj} Γ_{kk+1, jj}ᵀ e_kk summed over kk
+                // in order.
                 let mut x = *x0;
                 for kk in (0..N).take(nh) {
                     x = self.a * x + disturbance.at(kk);
                     self.y_free[kk] = self.c * x;
                 }
+                for kk in 0..nh {
+                    self.error[kk] =
+                        self.q_at(kk) * (self.y_free[kk] - setpoint(kk).component_div(&sy));
+                }
+                for jj in 0..nc {
+                    let mut fj = SVector::<f64, NU>::zeros();
+                    for (g, e) in self.gamma_column(jj).iter().zip(&self.error[jj..nh]) {
+                        fj += g.tr_mul(e);
+                    }
+                    for a in 0..NU {
+                        self.qp.f[jj * NU + a] = fj[a];
+                    }
+                }
+                self.free_from = None;
             }
         }
-        // Linear term: f_jj = Σ_{kk ≥ jj} Γ_{kk+1, jj}ᵀ e_kk, summed over kk in order.
-        for kk in 0..nh {
-            self.error[kk] = self.q_at(kk) * (self.y_free[kk] - setpoint(kk).component_div(&sy));
-        }
-        self.qp.f[..self.qp.n].fill(0.0);
-        for jj in 0..nc {
-            let mut fj = SVector::<f64, NU>::zeros();
-            for (g, e) in self.gamma_column(jj).iter().zip(&self.error[jj..nh]) {
-                fj += g.tr_mul(e);
-            }
-            for a in 0..NU {
-                self.qp.f[jj * NU + a] = fj[a];
-            }
-        }
+        self.qp.f[NU * nc..self.qp.n].fill(0.0);
         let up = u_prev.component_div(&self.scaling.input);
         let rd = self.r_delta * up;
         for a in 0..NU {
@@ -489,7 +596,8 @@ impl<
         }
         // Soft output rows.
         let mut r = self.m_rate;
-        for kk in (0..N).take(self.horizon) {
+        let soft_steps = if self.ns > 0 { self.horizon } else { 0 };
+        for kk in (0..N).take(soft_steps) {
             for j in 0..NY {
                 if self.y_max[j].is_finite() {
                     self.qp.bl[r] = f64::NEG_INFINITY;
@@ -501,6 +609,74 @@ impl<
                     self.qp.bu[r] = f64::INFINITY;
                     r += 1;
                 }
+            }
+        }
+    }
+
+    /// The moves' part of `f` for a held drift `d` without forming the free response:
+    /// `F_x x₀ + F_d d − P s_{N}` from the gains of [`Self::build_output_hessian`], plus,
+    /// for each step `t` at which the setpoint changes by `Δ_t`, the part of the
+    /// column from before `t`: `Σ_{p < t − jj} G_pᵀ Q Δ_t` for a free move `jj < t`
+    /// (`S_p` for the held move). A setpoint held over the horizon costs
+    /// `O(N_u·NU·NX)`; each change `O(N_u·NU·NY)` more.
+    fn closed_linear_term(
+        &mut self,
+        x0: &SVector<f64, NX>,
+        d: &SVector<f64, NX>,
+        setpoint: impl Fn(usize) -> SVector<f64, NY>,
+    ) {
+        let (nc, nh) = (self.nc, self.horizon);
+        let sy = self.scaling.output;
+        let last = setpoint(nh - 1).component_div(&sy);
+        for r in 0..NU * nc {
+            let mut v = 0.0;
+            for x in 0..NX {
+                v += self.f_state[r][x] * x0[x] + self.f_drift[r][x] * d[x];
+            }
+            for y in 0..NY {
+                v -= self.f_setpoint[r][y] * last[y];
+            }
+            self.qp.f[r] = v;
+        }
+        let held = nc - 1;
+        let mut before = setpoint(0).component_div(&sy);
+        let mut held_sum = SMatrix::<f64, NY, NU>::zeros();
+        for t in 1..nh {
+            if t > held {
+                held_sum += self.markov_sum[t - held - 1];
+            }
+            let now = setpoint(t).component_div(&sy);
+            let change = now - before;
+            before = now;
+            if change.iter().all(|v| *v == 0.0) {
+                continue;
+            }
+            let qc = self.q * change;
+            for jj in 0..t.min(held) {
+                let g = self.markov_sum[t - jj - 1].tr_mul(&qc);
+                for a in 0..NU {
+                    self.qp.f[jj * NU + a] += g[a];
+                }
+            }
+            if t > held {
+                let g = held_sum.tr_mul(&qc);
+                for a in 0..NU {
+                    self.qp.f[held * NU + a] += g[a];
+                }
+            }
+        }
+    }
+
+    /// The free response's output at step `kk + 1` (scaled) of the last update.
+    fn free_output(&self, kk: usize) -> SVector<f64, NY> {
+        match &self.free_from {
+            None => self.y_free[kk],
+            Some((x0, d)) => {
+                let mut x = *x0;
+                for _ in 0..=kk {
+                    x = self.a * x + d;
+                }
+                self.c * x
             }
         }
     }
@@ -565,7 +741,7 @@ impl<
     /// using the free response of the last update.
     pub fn predicted_output(&self, z: &[f64; NZ], k: usize) -> SVector<f64, NY> {
         let kk = k - 1;
-        let mut y = self.y_free[kk];
+        let mut y = self.free_output(kk);
         for jj in 0..self.nc.min(kk + 1) {
             let u = SVector::<f64, NU>::from_fn(|a, _| z[jj * NU + a]);
             y += self.gamma(kk, jj).expect("jj ≤ kk") * u;
@@ -669,49 +845,69 @@ mod tests {
     }
 
     #[test]
-    fn a_held_drift_gives_the_free_response_of_the_recursion() {
+    fn the_closed_linear_term_is_the_free_response_weighted_and_summed() {
         let mut rng = Rng(11);
-        let model = LinearModel::<4, 2, 1> {
-            a: SMatrix::from_fn(|i, j| if i == j { 0.97 } else { rng.uniform(-0.2, 0.2) }),
-            b: SMatrix::from_fn(|_, _| rng.uniform(-1.0, 1.0)),
-            c: SMatrix::from_fn(|_, _| rng.uniform(-1.0, 1.0)),
-        };
-        let scaling = Scaling {
-            input: SVector::from([2.0, 0.5]),
-            output: SVector::from([0.25]),
-        };
-        let mut c: Condensed<4, 2, 1, 40, 20, 0> = Condensed::new(
-            &model,
-            &Weights {
-                q: SMatrix::from_diagonal_element(2.0),
-                q_terminal: None,
+        for (horizon, nc, terminal) in [
+            (40, 10, true),
+            (40, 10, false),
+            (40, 1, true),
+            (40, 40, true),
+            (17, 4, true),
+            (2, 2, false),
+            (1, 1, true),
+        ] {
+            let model = LinearModel::<4, 2, 2> {
+                a: SMatrix::from_fn(|i, j| if i == j { 0.97 } else { rng.uniform(-0.2, 0.2) }),
+                b: SMatrix::from_fn(|_, _| rng.uniform(-1.0, 1.0)),
+                c: SMatrix::from_fn(|_, _| rng.uniform(-1.0, 1.0)),
+            };
+            let weights = Weights {
+                q: SMatrix::from_fn(|i, j| if i == j { 2.0 } else { 0.3 }),
+                q_terminal: terminal.then(|| SMatrix::from_diagonal_element(7.0)),
                 r: SMatrix::from_diagonal_element(0.5),
                 r_delta: SMatrix::from_diagonal_element(0.2),
-            },
-            &Limits::default(),
-            &scaling,
-            40,
-            10,
-        )
-        .unwrap();
-        let x0 = SVector::<f64, 4>::from_fn(|_, _| rng.uniform(-1.0, 1.0));
-        let d = SVector::<f64, 4>::from_fn(|_, _| rng.uniform(-0.1, 0.1));
-        let u_prev = SVector::<f64, 2>::zeros();
-        let sp = |_| SVector::<f64, 1>::new(0.3);
-        c.update(&x0, &u_prev, sp, &Preview::Held(d));
-        let (held_y, held_f) = (c.y_free, c.qp.f);
-        let ds = [d; 40];
-        c.update(&x0, &u_prev, sp, &Preview::Sequence(&ds));
-        let scale = c.y_free.iter().fold(0.0f64, |m, y| m.max(y[0].abs()));
-        for k in 0..40 {
-            assert!(
-                (held_y[k] - c.y_free[k]).amax() <= 1e-13 * scale,
-                "step {k}"
-            );
-        }
-        let fscale = c.qp.f.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        for (a, b) in held_f.iter().zip(&c.qp.f) {
-            assert!((a - b).abs() <= 1e-12 * fscale);
+            };
+            let scaling = Scaling {
+                input: SVector::from([2.0, 0.5]),
+                output: SVector::from([0.25, 3.0]),
+            };
+            let mut c: Condensed<4, 2, 2, 40, 80, 0> =
+                Condensed::new(&model, &weights, &Limits::default(), &scaling, horizon, nc)
+                    .unwrap();
+            let x0 = SVector::<f64, 4>::from_fn(|_, _| rng.uniform(-1.0, 1.0));
+            let d = SVector::<f64, 4>::from_fn(|_, _| rng.uniform(-0.1, 0.1));
+            let u_prev = SVector::<f64, 2>::from_fn(|_, _| rng.uniform(-1.0, 1.0));
+            let z: [f64; 80] = core::array::from_fn(|_| rng.uniform(-1.0, 1.0));
+            let (jump1, jump2) = (horizon / 3, horizon - 1);
+            let held = |_: usize| SVector::<f64, 2>::new(0.3, -0.2);
+            let steps = |k: usize| {
+                let level = (k >= jump1) as usize as f64 + 2.0 * (k >= jump2) as usize as f64;
+                SVector::<f64, 2>::new(0.3 - 0.4 * level, 0.1 * level)
+            };
+            let sine = |k: usize| SVector::<f64, 2>::new((0.3 * k as f64).sin(), 0.2);
+            let setpoints: [&dyn Fn(usize) -> SVector<f64, 2>; 3] = [&held, &steps, &sine];
+            for (case, sp) in setpoints.iter().enumerate() {
+                c.update(&x0, &u_prev, sp, &Preview::Held(d));
+                assert!(c.free_from.is_some());
+                let closed_f = c.qp.f;
+                let closed_y: [SVector<f64, 2>; 40] =
+                    core::array::from_fn(|k| c.predicted_output(&z, k.min(horizon - 1) + 1));
+                let ds = [d; 40];
+                c.update(&x0, &u_prev, sp, &Preview::Sequence(&ds));
+                assert!(c.free_from.is_none());
+                let scale = c.qp.f.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                assert!(scale > 0.0);
+                for (i, (a, b)) in closed_f.iter().zip(&c.qp.f).enumerate() {
+                    assert!(
+                        (a - b).abs() <= 1e-12 * scale,
+                        "N {horizon}, N_u {nc}, setpoint {case}, f[{i}]: {a} vs {b}"
+                    );
+                }
+                for (k, y) in closed_y.iter().enumerate() {
+                    let want = c.predicted_output(&z, k.min(horizon - 1) + 1);
+                    assert!((y - want).amax() <= 1e-12 * want.amax().max(1.0), "y_{k}");
+                }
+            }
         }
     }
 }

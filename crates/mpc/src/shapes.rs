@@ -7,10 +7,10 @@
 //!
 //! | alias | plant | NX NU NY | N | N_u ≤ | NZ | NM | `Mpc` bytes | of which solver |
 //! |---|---|---|---|---|---|---|---|---|
-//! | [`GrubMpc`] | Grub (paper A), y = q | 4 2 1 | 20 | 10 | 21 | 58 | 38 088 | 21 944 |
-//! | [`AnkleMpc`] | one CARR muscle (paper B Eq 8), y = length | 2 1 1 | 10 | 10 | 11 | 29 | 11 952 | 7 152 |
-//! | [`JointMpc`] | one King Louie joint (Coupling-Torque MPC), y = q_i | 4 2 1 | 10 | 10 | 21 | 38 | 29 592 | 17 608 |
-//! | [`TinyBenchMpc`] | TinyMPC's benchmark size, y = x | 10 4 10 | 10 | 10 | 40 | 0 | 56 000 | 29 920 |
+//! | [`GrubMpc`] | Grub (paper A), y = q | 4 2 1 | 20 | 10 | 21 | 58 | 39 672 | 21 944 |
+//! | [`AnkleMpc`] | one CARR muscle (paper B Eq 8), y = length | 2 1 1 | 10 | 10 | 11 | 29 | 12 432 | 7 152 |
+//! | [`JointMpc`] | one King Louie joint (Coupling-Torque MPC), y = q_i | 4 2 1 | 10 | 10 | 21 | 38 | 31 176 | 17 608 |
+//! | [`TinyBenchMpc`] | TinyMPC's benchmark size, y = x | 10 4 10 | 10 | 10 | 40 | 0 | 65 768 | 29 920 |
 //!
 //! Byte counts are `core::mem::size_of` on 64-bit targets (checked by a test); the
 //! solver column is [`ActiveSet::MEMORY_BYTES`], whose formula also holds on 32-bit
@@ -36,13 +36,13 @@ pub type JointMpc = Mpc<4, 2, 1, 10, 21, 38>;
 pub type TinyBenchMpc = Mpc<10, 4, 10, 10, 40, 0>;
 
 /// `size_of::<GrubMpc>()` on 64-bit targets.
-pub const GRUB_MPC_BYTES: usize = 38_088;
+pub const GRUB_MPC_BYTES: usize = 39_672;
 /// `size_of::<AnkleMpc>()` on 64-bit targets.
-pub const ANKLE_MPC_BYTES: usize = 11_952;
+pub const ANKLE_MPC_BYTES: usize = 12_432;
 /// `size_of::<JointMpc>()` on 64-bit targets.
-pub const JOINT_MPC_BYTES: usize = 29_592;
+pub const JOINT_MPC_BYTES: usize = 31_176;
 /// `size_of::<TinyBenchMpc>()` on 64-bit targets.
-pub const TINY_BENCH_MPC_BYTES: usize = 56_000;
+pub const TINY_BENCH_MPC_BYTES: usize = 65_768;
 
 /// The embedded solver's share of each, from [`ActiveSet::MEMORY_BYTES`].
 pub const SOLVER_BYTES: [(&str, usize); 4] = [
