@@ -398,7 +398,8 @@ impl<
             wb_of[ii] = wbi;
             drift_of[ii] = drift;
             add_tr_mul(&mut drift_of[ii], &qtg, &sigmas[p]);
-            setpoint_of[ii] = (mul(&q, &(self.markov_sum[p] - g)) + qtg).transpose();
+            // p ≥ first_free ≥ 1: the sum before this step is stored.
+            setpoint_of[ii] = (mul(&q, &self.markov_sum[p - 1]) + qtg).transpose();
             let qg = mul(&q, &g);
             add_tr_mul(&mut wb, &rows[p], &qg);
             add_tr_mul(&mut drift, &qg, &sigmas[p]);
