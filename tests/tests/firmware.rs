@@ -536,9 +536,11 @@ fn the_firmware_replays_each_shipped_controller_bit_for_bit_within_its_budgets()
             // Measured first: 182.5 KiB, 103.9 KiB, 0.5 KiB; flash without the
             // calibration block (counted until then): 113.3 KiB. With the control
             // horizon of 10 moves (from 20): 109.8 KiB, 39.8 KiB, 1.8 KiB (smaller
-            // loops inlined into the step, with their temporaries).
+            // loops inlined into the step, with their temporaries). With the
+            // closed-form linear term and the solver's twin rows: 121.4 KiB of flash;
+            // its budget is now the Grub's goal of ≤ 128 KiB.
             budget: Budget {
-                flash: 121 * 1024,
+                flash: 128 * 1024,
                 ram: 44 * 1024,
                 stack: 2 * 1024,
             },

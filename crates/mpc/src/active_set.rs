@@ -145,6 +145,10 @@ pub struct ActiveSet<const NZ: usize, const NM: usize> {
     /// lie in `lo..gap_lo` and `gap_hi..hi` (the longest interior run of zeros cut
     /// out), so that `A z` costs the number of nonzeros, not `m · n`.
     support: [[usize; 4]; NM],
+    /// Row `g` has row `g − 1`'s support and the same numbers on it but in its last
+    /// column: an output's upper and lower soft bound, one prediction with the
+    /// slack's sign apart. Testing the rows then forms that prediction once for both.
+    twin: [bool; NM],
 }
 
 impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
@@ -152,12 +156,12 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     /// `8·(2·NZ² + NM·NZ + 11·NZ + 2·NM + 1)` bytes of floats (the Cholesky factor
     /// with `(s·H)⁻¹`, the general rows' directions, the working-set factor and the
     /// vectors), `(2·NZ + 4·NM + 4)` words of indices, the 32-byte settings and
-    /// `2·NZ + NM + 1` flag bytes, rounded up to 8.
+    /// `2·NZ + 2·NM + 1` flag bytes, rounded up to 8.
     pub const MEMORY_BYTES: usize = {
         let floats = 2 * NZ * NZ + NM * NZ + 11 * NZ + 2 * NM + 1;
         let words = 2 * NZ + 4 * NM + 4;
         let settings = 32;
-        let flags = 2 * NZ + NM + 1;
+        let flags = 2 * NZ + 2 * NM + 1;
         let raw = floats * 8 + words * core::mem::size_of::<usize>() + settings + flags;
         raw.div_ceil(8) * 8
     };
@@ -194,6 +198,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             y_g: [0.0; NM],
             scratch_ids: [0; NZ],
             support: [[0; 4]; NM],
+            twin: [false; NM],
         }
     }
 
@@ -237,12 +242,28 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     // --- rows and their directions ----------------------------------------------
 
     /// `A_g x` for general row `g` of `a` (the `A` given to the last setup), over its
-    /// support only.
-    #[inline]
+    /// support only: [`Self::a_head`] plus the last nonzero column's product.
+    #[inline(never)]
     fn a_dot(&self, a: &[[f64; NZ]; NM], g: usize, x: &[f64; NZ]) -> f64 {
+        let hi = self.support[g][3];
+        if hi == 0 {
+            return 0.0;
+        }
+        self.a_head(a, g, x) + a[g][hi - 1] * x[hi - 1]
+    }
+
+    /// `A_g x` over row `g`'s support without its last nonzero column (`hi − 1`), the
+    /// part a twin row shares (see `twin`). A non-empty row only.
+    #[inline]
+    fn a_head(&self, a: &[[f64; NZ]; NM], g: usize, x: &[f64; NZ]) -> f64 {
         let [lo, glo, ghi, hi] = self.support[g];
-        let a = &a[g];
-        dot(&a[lo..glo], &x[lo..glo]) + dot(&a[ghi..hi], &x[ghi..hi])
+        let (a, last) = (&a[g], hi - 1);
+        if ghi < hi {
+            dot(&a[lo..glo], &x[lo..glo]) + dot(&a[ghi..last], &x[ghi..last])
+        } else {
+            // No interior gap: the last column ends the one segment.
+            dot(&a[lo..last], &x[lo..last])
+        }
     }
 
     /// `x ← (s·H)⁻¹ x`: with all of `(s·H)⁻¹` stored, one dot product per entry
@@ -635,11 +656,21 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
                 pick = Some((i, up));
             }
         }
+        // (row, `a_head` of it): a twin row reads its predecessor's.
+        let mut head = (usize::MAX, 0.0);
         for g in 0..self.m {
             if self.mn[g] == 0.0 {
                 continue;
             }
-            let az = self.a_dot(&qp.a, g, &self.z);
+            let shared = if self.twin[g] && head.0 == g - 1 {
+                head.1
+            } else {
+                self.a_head(&qp.a, g, &self.z)
+            };
+            head = (g, shared);
+            // `a_dot`, the same sum in the same order.
+            let last = self.support[g][3] - 1;
+            let az = shared + qp.a[g][last] * self.z[last];
             let Some((excess, up)) = excess(az, qp.bl[g], qp.bu[g]) else {
                 continue;
             };
@@ -865,6 +896,17 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
                 }
             }
         }
+        // Twin rows (see `twin`): the row before, bit for bit, but in the last column.
+        for g in 0..m {
+            let [lo, _, _, hi] = self.support[g];
+            self.twin[g] = g > 0
+                && lo < hi
+                && self.support[g - 1] == self.support[g]
+                && qp.a[g][lo..hi - 1]
+                    .iter()
+                    .zip(&qp.a[g - 1][lo..hi - 1])
+                    .all(|(x, y)| x.to_bits() == y.to_bits());
+        }
         // Rebuild the kept working set.
         for i in 0..kept {
             let c = self.scratch_ids[i];
@@ -903,12 +945,15 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
         self.zu = zu;
         // Non-short-circuit `&` and `|`: one branch-free pass over the bounds.
         let mut consistent = true;
+        // A lower bound of +∞ or an upper bound of −∞ cannot be met either.
         for i in 0..n {
-            consistent &= qp.lb[i] <= qp.ub[i];
+            let (lb, ub) = (qp.lb[i], qp.ub[i]);
+            consistent &= (lb <= ub) & (lb < f64::INFINITY) & (ub > f64::NEG_INFINITY);
         }
         for g in 0..m {
             let (bl, bu) = (qp.bl[g], qp.bu[g]);
-            consistent &= (bl <= bu) & ((self.mn[g] != 0.0) | ((bl <= 0.0) & (bu >= 0.0)));
+            consistent &= (bl <= bu) & (bl < f64::INFINITY) & (bu > f64::NEG_INFINITY);
+            consistent &= (self.mn[g] != 0.0) | ((bl <= 0.0) & (bu >= 0.0));
         }
         // Start from λ = 0 on the previous working set (or an empty one).
         if !self.settings.warm_start {
@@ -1110,6 +1155,68 @@ pub(crate) mod tests {
             }
         }
         qp
+    }
+
+    #[test]
+    fn twin_rows_share_their_prediction_and_change_nothing() {
+        // Rows in pairs as soft output bounds come: the same numbers but in the last
+        // column (the slack's ±1), one an upper and one a lower bound.
+        let mut active_rows = 0;
+        for seed in 0..40 {
+            let mut rng = Rng(seed);
+            let (n, m) = (9, 12);
+            let mut paired = random_qp::<10, 12>(&mut rng, n, m);
+            // The last variable is the slack: ε ≥ 0, so every pair can be met.
+            paired.lb[n - 1] = 0.0;
+            paired.ub[n - 1] = f64::INFINITY;
+            for r in (0..m).step_by(2) {
+                let level = paired.bl[r];
+                paired.a[r][n - 1] = -1.0;
+                paired.a[r + 1] = paired.a[r];
+                paired.a[r + 1][n - 1] = 1.0;
+                (paired.bl[r], paired.bu[r]) = (f64::NEG_INFINITY, level + 0.2);
+                (paired.bl[r + 1], paired.bu[r + 1]) = (level, f64::INFINITY);
+            }
+            // The same rows, evens first: no row follows its twin.
+            let mut apart = paired.clone();
+            for (k, r) in (0..m).step_by(2).chain((1..m).step_by(2)).enumerate() {
+                apart.a[k] = paired.a[r];
+                apart.bl[k] = paired.bl[r];
+                apart.bu[k] = paired.bu[r];
+            }
+            if seed == 0 {
+                // A bound no point meets is infeasible, not a NaN.
+                let mut never = paired.clone();
+                never.bl[1] = f64::INFINITY;
+                let mut u = ActiveSet::<10, 12>::default();
+                u.setup(&never).unwrap();
+                assert_eq!(u.solve(&never).status, SolveStatus::Infeasible);
+            }
+            let mut s = ActiveSet::<10, 12>::default();
+            let mut t = ActiveSet::<10, 12>::default();
+            s.setup(&paired).unwrap();
+            t.setup(&apart).unwrap();
+            assert!((0..m).all(|r| s.twin[r] == (r % 2 == 1)), "seed {seed}");
+            assert!(t.twin.iter().all(|x| !x));
+            for _ in 0..2 {
+                assert_eq!(s.solve(&paired).status, SolveStatus::Optimal);
+                assert_eq!(t.solve(&apart).status, SolveStatus::Optimal);
+                assert_kkt(&paired, &s, 1e-9);
+                assert_kkt(&apart, &t, 1e-9);
+                active_rows += s.row_multipliers()[..m]
+                    .iter()
+                    .filter(|y| **y != 0.0)
+                    .count();
+                for i in 0..n {
+                    let (a, b) = (s.solution()[i], t.solution()[i]);
+                    assert!(
+                        (a - b).abs() <= 1e-9 * (1.0 + b.abs()),
+                        "seed {seed}, z{i}: {a} vs {b}"
+                    );
+                }
+            }
+        }
+        assert!(active_rows > 0, "no row was ever active");
     }
 
     fn assert_kkt<const NZ: usize, const NM: usize>(

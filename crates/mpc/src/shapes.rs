@@ -7,9 +7,9 @@
 //!
 //! | alias | plant | NX NU NY | N | N_u ≤ | NZ | NM | `Mpc` bytes | of which solver |
 //! |---|---|---|---|---|---|---|---|---|
-//! | [`GrubMpc`] | Grub (paper A), y = q | 4 2 1 | 20 | 10 | 21 | 58 | 39 672 | 21 944 |
-//! | [`AnkleMpc`] | one CARR muscle (paper B Eq 8), y = length | 2 1 1 | 10 | 10 | 11 | 29 | 12 432 | 7 152 |
-//! | [`JointMpc`] | one King Louie joint (Coupling-Torque MPC), y = q_i | 4 2 1 | 10 | 10 | 21 | 38 | 31 176 | 17 608 |
+//! | [`GrubMpc`] | Grub (paper A), y = q | 4 2 1 | 20 | 10 | 21 | 58 | 39 728 | 22 000 |
+//! | [`AnkleMpc`] | one CARR muscle (paper B Eq 8), y = length | 2 1 1 | 10 | 10 | 11 | 29 | 12 464 | 7 184 |
+//! | [`JointMpc`] | one King Louie joint (Coupling-Torque MPC), y = q_i | 4 2 1 | 10 | 10 | 21 | 38 | 31 208 | 17 640 |
 //! | [`TinyBenchMpc`] | TinyMPC's benchmark size, y = x | 10 4 10 | 10 | 10 | 40 | 0 | 65 768 | 29 920 |
 //!
 //! Byte counts are `core::mem::size_of` on 64-bit targets (checked by a test); the
@@ -36,11 +36,11 @@ pub type JointMpc = Mpc<4, 2, 1, 10, 21, 38>;
 pub type TinyBenchMpc = Mpc<10, 4, 10, 10, 40, 0>;
 
 /// `size_of::<GrubMpc>()` on 64-bit targets.
-pub const GRUB_MPC_BYTES: usize = 39_672;
+pub const GRUB_MPC_BYTES: usize = 39_728;
 /// `size_of::<AnkleMpc>()` on 64-bit targets.
-pub const ANKLE_MPC_BYTES: usize = 12_432;
+pub const ANKLE_MPC_BYTES: usize = 12_464;
 /// `size_of::<JointMpc>()` on 64-bit targets.
-pub const JOINT_MPC_BYTES: usize = 31_176;
+pub const JOINT_MPC_BYTES: usize = 31_208;
 /// `size_of::<TinyBenchMpc>()` on 64-bit targets.
 pub const TINY_BENCH_MPC_BYTES: usize = 65_768;
 
