@@ -538,7 +538,7 @@ impl<
         &mut self,
         x0: &SVector<f64, NX>,
         u_prev: &SVector<f64, NU>,
-        setpoint: impl Fn(usize) -> SVector<f64, NY>,
+        setpoint: &Preview<'_, SVector<f64, NY>, N>,
         disturbance: &Preview<'_, SVector<f64, NX>, N>,
     ) {
         let nc = self.nc;
@@ -559,7 +559,7 @@ impl<
                 }
                 for kk in 0..nh {
                     self.error[kk] =
-                        self.q_at(kk) * (self.y_free[kk] - setpoint(kk).component_div(&sy));
+                        self.q_at(kk) * (self.y_free[kk] - setpoint.at(kk).component_div(&sy));
                 }
                 for jj in 0..nc {
                     let mut fj = SVector::<f64, NU>::zeros();
@@ -618,17 +618,17 @@ impl<
     /// `F_x x₀ + F_d d − P s_{N}` from the gains of [`Self::build_output_hessian`], plus,
     /// for each step `t` at which the setpoint changes by `Δ_t`, the part of the
     /// column from before `t`: `Σ_{p < t − jj} G_pᵀ Q Δ_t` for a free move `jj < t`
-    /// (`S_p` for the held move). A setpoint held over the horizon costs
-    /// `O(N_u·NU·NX)`; each change `O(N_u·NU·NY)` more.
+    /// (`S_p` for the held move). A held setpoint costs `O(N_u·NU·NX)`; a sequence
+    /// is scanned for changes (`O(N·NY)`), and each change costs `O(N_u·NU·NY)` more.
     fn closed_linear_term(
         &mut self,
         x0: &SVector<f64, NX>,
         d: &SVector<f64, NX>,
-        setpoint: impl Fn(usize) -> SVector<f64, NY>,
+        setpoint: &Preview<'_, SVector<f64, NY>, N>,
     ) {
         let (nc, nh) = (self.nc, self.horizon);
         let sy = self.scaling.output;
-        let last = setpoint(nh - 1).component_div(&sy);
+        let last = setpoint.at(nh - 1).component_div(&sy);
         for r in 0..NU * nc {
             let mut v = 0.0;
             for x in 0..NX {
@@ -639,14 +639,17 @@ impl<
             }
             self.qp.f[r] = v;
         }
+        let Preview::Sequence(_) = setpoint else {
+            return; // held: no change inside the horizon
+        };
         let held = nc - 1;
-        let mut before = setpoint(0).component_div(&sy);
+        let mut before = setpoint.at(0).component_div(&sy);
         let mut held_sum = SMatrix::<f64, NY, NU>::zeros();
         for t in 1..nh {
             if t > held {
                 held_sum += self.markov_sum[t - held - 1];
             }
-            let now = setpoint(t).component_div(&sy);
+            let now = setpoint.at(t).component_div(&sy);
             let change = now - before;
             before = now;
             if change.iter().all(|v| *v == 0.0) {
@@ -880,13 +883,21 @@ mod tests {
             let u_prev = SVector::<f64, 2>::from_fn(|_, _| rng.uniform(-1.0, 1.0));
             let z: [f64; 80] = core::array::from_fn(|_| rng.uniform(-1.0, 1.0));
             let (jump1, jump2) = (horizon / 3, horizon - 1);
-            let held = |_: usize| SVector::<f64, 2>::new(0.3, -0.2);
-            let steps = |k: usize| {
+            let level = 0.3 * SVector::<f64, 2>::new(1.0, -0.7);
+            let constant = [level; 40];
+            let steps: [SVector<f64, 2>; 40] = core::array::from_fn(|k| {
                 let level = (k >= jump1) as usize as f64 + 2.0 * (k >= jump2) as usize as f64;
                 SVector::<f64, 2>::new(0.3 - 0.4 * level, 0.1 * level)
-            };
-            let sine = |k: usize| SVector::<f64, 2>::new((0.3 * k as f64).sin(), 0.2);
-            let setpoints: [&dyn Fn(usize) -> SVector<f64, 2>; 3] = [&held, &steps, &sine];
+            });
+            let sine: [SVector<f64, 2>; 40] =
+                core::array::from_fn(|k| SVector::<f64, 2>::new((0.3 * k as f64).sin(), 0.2));
+            // Held, and the same values as a sequence; in steps; a sine.
+            let setpoints = [
+                Preview::Held(level),
+                Preview::Sequence(&constant),
+                Preview::Sequence(&steps),
+                Preview::Sequence(&sine),
+            ];
             for (case, sp) in setpoints.iter().enumerate() {
                 c.update(&x0, &u_prev, sp, &Preview::Held(d));
                 assert!(c.free_from.is_some());

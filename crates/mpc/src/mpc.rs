@@ -236,8 +236,7 @@ where
                 },
             };
         }
-        self.condensed
-            .update(x0, u_prev, |k| setpoint.at(k), &disturbance);
+        self.condensed.update(x0, u_prev, &setpoint, &disturbance);
         let info = self.solver.solve(&self.condensed.qp);
         let u = self
             .condensed

@@ -597,18 +597,24 @@ impl Controller<NY, NU, NL> for CtMpcStack {
             Some(m) => core::array::from_fn(|l| m.settings().alpha[l]),
             None => [0.0; NL],
         };
+        let runs_forward = |l: usize| self.mrac.is_some() && !follow_goal && rate[l] != 0.0;
         let previews: [[SVector<f64, 1>; HORIZON]; NL] = core::array::from_fn(|l| {
             core::array::from_fn(|k| {
-                if self.mrac.is_some() && !follow_goal && rate[l] != 0.0 {
+                if runs_forward(l) {
                     let decay = libm::exp(-alpha[l] * dt * (k + 1) as f64);
                     Vector1::new(q_goal[l] + (q_ref[l] - q_goal[l]) * decay)
                 } else {
-                    Vector1::new(q_ref[l])
+                    SVector::zeros() // unused: the goal is held
                 }
             })
         });
-        let setpoints: [Preview<'_, SVector<f64, 1>, HORIZON>; NL] =
-            core::array::from_fn(|l| Preview::Sequence(&previews[l]));
+        let setpoints: [Preview<'_, SVector<f64, 1>, HORIZON>; NL] = core::array::from_fn(|l| {
+            if runs_forward(l) {
+                Preview::Sequence(&previews[l])
+            } else {
+                Preview::Held(Vector1::new(q_ref[l]))
+            }
+        });
         let discrete: [DiscreteAffine<4, 2>; NL] = core::array::from_fn(|l| {
             let (e, f) = zoh[l];
             DiscreteAffine {
