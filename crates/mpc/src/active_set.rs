@@ -245,11 +245,17 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     /// support only: [`Self::a_head`] plus the last nonzero column's product.
     #[inline(never)]
     fn a_dot(&self, a: &[[f64; NZ]; NM], g: usize, x: &[f64; NZ]) -> f64 {
-        let hi = self.support[g][3];
-        if hi == 0 {
+        if self.support[g][3] == 0 {
             return 0.0;
         }
-        self.a_head(a, g, x) + a[g][hi - 1] * x[hi - 1]
+        self.a_dot_from_head(a, g, x, self.a_head(a, g, x))
+    }
+
+    /// `A_g x` from its [`Self::a_head`]: the last nonzero column's product added.
+    #[inline]
+    fn a_dot_from_head(&self, a: &[[f64; NZ]; NM], g: usize, x: &[f64; NZ], head: f64) -> f64 {
+        let last = self.support[g][3] - 1;
+        head + a[g][last] * x[last]
     }
 
     /// `A_g x` over row `g`'s support without its last nonzero column (`hi − 1`), the
@@ -668,9 +674,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
                 self.a_head(&qp.a, g, &self.z)
             };
             head = (g, shared);
-            // `a_dot`, the same sum in the same order.
-            let last = self.support[g][3] - 1;
-            let az = shared + qp.a[g][last] * self.z[last];
+            let az = self.a_dot_from_head(&qp.a, g, &self.z, shared);
             let Some((excess, up)) = excess(az, qp.bl[g], qp.bu[g]) else {
                 continue;
             };

@@ -509,8 +509,7 @@ impl<
             }
         }
         // Soft output rows (bounds set per step).
-        let soft_steps = if self.ns > 0 { self.horizon } else { 0 };
-        for kk in (0..N).take(soft_steps) {
+        for kk in (0..N).take(self.soft_steps()) {
             for j in 0..NY {
                 for (finite, eps_sign) in [
                     (self.y_max[j].is_finite(), -1.0),
@@ -597,8 +596,7 @@ impl<
         }
         // Soft output rows.
         let mut r = self.m_rate;
-        let soft_steps = if self.ns > 0 { self.horizon } else { 0 };
-        for kk in (0..N).take(soft_steps) {
+        for kk in (0..N).take(self.soft_steps()) {
             for j in 0..NY {
                 if self.y_max[j].is_finite() {
                     self.qp.bl[r] = f64::NEG_INFINITY;
@@ -611,6 +609,16 @@ impl<
                     r += 1;
                 }
             }
+        }
+    }
+
+    /// Steps that carry soft output rows: the horizon, or none without bounded outputs
+    /// (so that their loops do not test every step's bounds for nothing).
+    fn soft_steps(&self) -> usize {
+        if self.ns > 0 {
+            self.horizon
+        } else {
+            0
         }
     }
 

@@ -275,8 +275,9 @@ impl<const N: usize> SerialChain<N> {
     pub fn gravity_slopes(&self, q: &SVector<f64, N>) -> SVector<f64, N> {
         let poses = self.poses(q);
         let (m, h, _) = self.composites(&poses);
+        let axes = self.world_axes(&poses);
         SVector::<f64, N>::from_fn(|i, _| {
-            let z = poses.rotation[i] * self.joints[i].axis;
+            let z = axes[i];
             let p = h[i] - poses.origin[i] * m[i];
             -self.gravity.dot(&z.cross(&z.cross(&p)))
         })
@@ -319,13 +320,16 @@ impl<const N: usize> SerialChain<N> {
         (m, h, ib)
     }
 
+    /// Every joint's rotation axis in base coordinates at `poses`.
+    fn world_axes(&self, poses: &ChainPoses<N>) -> [Vector3<f64>; N] {
+        core::array::from_fn(|i| poses.rotation[i] * self.joints[i].axis)
+    }
+
     /// [`Self::mass_matrix`] from the poses at `q`.
     fn mass_matrix_with(&self, poses: &ChainPoses<N>) -> SMatrix<f64, N, N> {
         let (m, h, ib) = self.composites(poses);
         let mut mm = SMatrix::<f64, N, N>::zeros();
-        // Every joint's axis in base coordinates, once.
-        let z: [Vector3<f64>; N] =
-            core::array::from_fn(|i| poses.rotation[i] * self.joints[i].axis);
+        let z = self.world_axes(poses);
         for j in 0..N {
             let zj = z[j];
             let oj = poses.origin[j];
@@ -362,13 +366,11 @@ impl<const N: usize> SerialChain<N> {
         let (m, h, ib) = self.composites(&poses);
         // Spatial axes (ω, v) and the composite inertias applied to a motion (ω, v):
         // the force (n, f) = (I ω + h × v, m v + ω × h), about the base origin.
-        let w: [Vector3<f64>; N] =
-            core::array::from_fn(|i| poses.rotation[i] * self.joints[i].axis);
-        let axis = |i: usize| (w[i], poses.origin[i].cross(&w[i]));
-        let inertia = |j: usize, (om, v): (Vector3<f64>, Vector3<f64>)| {
-            (ib[j] * om + h[j].cross(&v), v * m[j] + om.cross(&h[j]))
-        };
         type Spatial = (Vector3<f64>, Vector3<f64>);
+        let w = self.world_axes(&poses);
+        let axes: [Spatial; N] = core::array::from_fn(|i| (w[i], poses.origin[i].cross(&w[i])));
+        let inertia =
+            |j: usize, (om, v): Spatial| (ib[j] * om + h[j].cross(&v), v * m[j] + om.cross(&h[j]));
         let cross_motion =
             |(w1, v1): Spatial, (w2, v2): Spatial| (w1.cross(&w2), w1.cross(&v2) + v1.cross(&w2));
         let cross_force =
@@ -376,12 +378,12 @@ impl<const N: usize> SerialChain<N> {
         let dot = |(om, v): Spatial, (n, f): Spatial| om.dot(&n) + v.dot(&f);
         let mut d = [SMatrix::<f64, N, N>::zeros(); N];
         for j in 0..N {
-            let sj = axis(j);
+            let sj = axes[j];
             let fj = inertia(j, sj);
             for i in 0..=j {
-                let si = axis(i);
+                let si = axes[i];
                 for (k, dk) in d.iter_mut().enumerate().skip(i + 1) {
-                    let sk = axis(k);
+                    let sk = axes[k];
                     let val = if k <= j {
                         dot(si, cross_force(sk, fj))
                     } else {
