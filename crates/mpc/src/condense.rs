@@ -42,11 +42,7 @@ fn mul<const R: usize, const K: usize, const C: usize>(
     let mut out = SMatrix::<f64, R, C>::zeros();
     for j in 0..C {
         for i in 0..R {
-            let mut s = 0.0;
-            for k in 0..K {
-                s += x[(i, k)] * y[(k, j)];
-            }
-            out[(i, j)] = s;
+            out[(i, j)] = dot_from(K, |k| x[(i, k)] * y[(k, j)]);
         }
     }
     out
@@ -61,13 +57,24 @@ fn add_tr_mul<const K: usize, const R: usize, const C: usize>(
 ) {
     for j in 0..C {
         for i in 0..R {
-            let mut s = 0.0;
-            for k in 0..K {
-                s += x[(k, i)] * y[(k, j)];
-            }
-            out[(i, j)] += s;
+            out[(i, j)] += dot_from(K, |k| x[(k, i)] * y[(k, j)]);
         }
     }
+}
+
+/// `Σ_{k < len} term(k)` summed in order from the first term (not from `0.0`, whose
+/// addition is an instruction that can change nothing but the sign of a zero: at
+/// `NY = 1` every product here is one term).
+#[inline(always)]
+fn dot_from(len: usize, term: impl Fn(usize) -> f64) -> f64 {
+    if len == 0 {
+        return 0.0;
+    }
+    let mut s = term(0);
+    for k in 1..len {
+        s += term(k);
+    }
+    s
 }
 
 /// The condensed QP of one MPC problem, with everything needed to refresh it each step.
