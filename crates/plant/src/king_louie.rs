@@ -38,6 +38,7 @@ use crate::linearize::ContinuousAffine;
 use crate::rigid_body::{axis_angle, JointFrame, LinkInertia, SerialChain};
 use crate::units::{deg_to_rad, STANDARD_GRAVITY};
 use crate::urdf::{write_urdf, LinkVisual};
+use crate::yaw_planar::YawPlanarChain;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 /// Number of joints.
@@ -133,6 +134,9 @@ pub struct KingLouie {
     payload: f64,
     /// `params.chain` with the payload merged into link 4.
     loaded: SerialChain<JOINTS>,
+    /// `loaded` in closed form, when it has the shape (the default arm's does): the
+    /// truth's forward dynamics then take a tenth of the general algorithms' work.
+    closed_form: Option<YawPlanarChain<JOINTS>>,
 }
 
 impl Default for KingLouie {
@@ -196,6 +200,7 @@ impl KingLouie {
             params,
             payload: 0.0,
             loaded: params.chain,
+            closed_form: YawPlanarChain::from_chain(&params.chain),
         }
     }
 
@@ -221,6 +226,7 @@ impl KingLouie {
         self.loaded = self.params.chain;
         self.loaded.links[JOINTS - 1] =
             self.params.chain.links[JOINTS - 1].with_point_mass(mass, &self.params.end_effector);
+        self.closed_form = YawPlanarChain::from_chain(&self.loaded);
     }
 
     /// The rigid chain including the payload.
@@ -439,10 +445,11 @@ impl Plant<STATES, INPUTS> for KingLouie {
     ) -> SVector<f64, STATES> {
         let [qd, q, pp, pm] = split_state(x);
         let tau = self.actuation(x);
-        let qdd = self
-            .loaded
-            .forward_dynamics(&q, &qd, &tau)
-            .unwrap_or_else(SVector::zeros);
+        let qdd = match &self.closed_form {
+            Some(arm) => arm.forward_dynamics(&q, &qd, &tau),
+            None => self.loaded.forward_dynamics(&q, &qd, &tau),
+        }
+        .unwrap_or_else(SVector::zeros);
         let mut dx = SVector::<f64, STATES>::zeros();
         for i in 0..JOINTS {
             let (dpp, dpm) =

@@ -8,6 +8,8 @@
 //! - [`grub`] — the 1-DoF inverted-pendulum "Grub" with a tip payload.
 //! - [`rigid_body`] — recursive Newton–Euler and composite-rigid-body algorithms for a
 //!   serial chain of revolute joints.
+//! - [`yaw_planar`] — the same dynamics in closed form for a yaw joint carrying a planar
+//!   chain (King Louie's shape).
 //! - [`king_louie`] — the 4-DoF "King Louie" arm: rigid body + four antagonistic joints,
 //!   a removable end-effector payload, URDF export.
 //! - [`carr`] — paper B's ankle robot: kinematics, muscle force model, truth plant.
@@ -33,6 +35,7 @@ pub mod rigid_body;
 pub mod rk4;
 pub mod units;
 pub mod urdf;
+pub mod yaw_planar;
 
 pub use discretize::{zoh, DiscreteAffine};
 pub use dynamics::{Measured, Plant};

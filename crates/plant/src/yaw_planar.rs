@@ -1,0 +1,308 @@
+//! Closed-form dynamics of a yaw joint carrying a planar chain: King Louie's shape.
+//!
+//! Joint 0 turns about the vertical; joints 1… turn about parallel horizontal axes at
+//! right angles to it, so links 1… move in one vertical plane that turns with joint 0.
+//! When every planar link's centre of mass lies on its own x axis (the line to the next
+//! joint) and its inertia tensor is diagonal in its frame, the kinetic energy splits:
+//!
+//! ```text
+//! T = ½ M₀₀(q) q̇₀² + ½ q̇ₚᵀ Mₚ(q) q̇ₚ,   M₀₀ = J₀ + Σᵢ (mᵢ rᵢ² + Aᵢ sin²φᵢ + Bᵢ cos²φᵢ)
+//! ```
+//!
+//! with `φᵢ = q₁ + … + qᵢ` link `i`'s pitch, `rᵢ` its centre of mass's distance from the
+//! vertical axis, `Aᵢ, Bᵢ` its inertia about its own x and y axes (the vertical is
+//! `(sin φ, cos φ, 0)` in its frame) and `Mₚ` the planar chain's mass matrix, with the
+//! inertia `Cᵢ` about the pitch axis. Lagrange's equations then read
+//!
+//! ```text
+//! M₀₀ q̈₀ + q̇₀ Σⱼ ∂ⱼM₀₀ q̇ⱼ = τ₀
+//! (Mₚ q̈ₚ)ⱼ + Σ_{i≥j} mᵢ Jᵢⱼ·aᵢ − ½ ∂ⱼM₀₀ q̇₀² + gⱼ = τⱼ                 (j ≥ 1)
+//! ```
+//!
+//! where `Jᵢⱼ` is the planar Jacobian of centre of mass `i` for joint `j` (the vector
+//! from joint `j` to it turned by 90°) and `aᵢ` its acceleration at `q̈ = 0`. Every sum
+//! over `i ≥ j` is a composite of the links from `j` on (mass, first and second
+//! moments), so one pass from the tip gives `M`, the velocity terms and gravity in
+//! about 200 floating-point operations for King Louie, where the general
+//! [`SerialChain`] algorithms (Newton–Euler and the composite-body mass matrix in 3-D)
+//! take about 2800. Both are the same equations of motion: the tests hold them equal
+//! to rounding on random states.
+//!
+//! [`YawPlanarChain::from_chain`] recognises the shape (exactly: the zeros it relies on
+//! must be zeros) and returns `None` for any other chain, which then keeps the general
+//! algorithms.
+
+use crate::rigid_body::{solve_spd, SerialChain};
+use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
+
+/// A yaw joint carrying a planar chain of `N − 1` pitch joints (see the module docs).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct YawPlanarChain<const N: usize> {
+    /// Link 0's inertia about the yaw axis, kg·m².
+    yaw_inertia: f64,
+    /// Height of joint 1 above the base origin, m.
+    height: f64,
+    /// `length[i]`: from joint `i` to joint `i + 1` along link `i`'s x axis, m (0 for
+    /// the last link and for link 0).
+    length: [f64; N],
+    /// Link masses, kg (entry 0 unused).
+    mass: [f64; N],
+    /// Centre of mass along the link's x axis, m (entry 0 unused).
+    com: [f64; N],
+    /// Inertia about the centre of mass: about the link's x axis (`A`), its y axis
+    /// (`B`) and the pitch axis z (`C`), kg·m² (entry 0 unused).
+    inertia: [[f64; 3]; N],
+    /// Gravity's magnitude, straight down the yaw axis, m/s².
+    gravity: f64,
+}
+
+impl<const N: usize> YawPlanarChain<N> {
+    /// `chain` in closed form if it has the shape of the module docs: joint 0 about the
+    /// base's z axis through the origin, gravity along it; joint 1 above the origin
+    /// with its frame turned +90° about x (its z axis horizontal); every later joint
+    /// on its parent's x axis, frame unturned; all joints about their own z; links 1…
+    /// with their centre of mass on their x axis and a diagonal inertia tensor.
+    /// `None` otherwise (or for `N < 2`).
+    pub fn from_chain(chain: &SerialChain<N>) -> Option<Self> {
+        if N < 2 {
+            return None;
+        }
+        let near = |a: &Matrix3<f64>, b: &Matrix3<f64>| (a - b).amax() <= 1e-15;
+        let pitch_frame = Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0);
+        let g = chain.gravity;
+        let (j0, j1) = (chain.joints.first()?, chain.joints.get(1)?);
+        let shape = g.x == 0.0
+            && g.y == 0.0
+            && g.z <= 0.0
+            && chain.joints.iter().all(|j| j.axis == Vector3::z())
+            && j0.origin == Vector3::zeros()
+            && near(&j0.rotation, &Matrix3::identity())
+            && j1.origin.x == 0.0
+            && j1.origin.y == 0.0
+            && near(&j1.rotation, &pitch_frame)
+            && chain.joints.iter().skip(2).all(|j| {
+                j.origin.y == 0.0 && j.origin.z == 0.0 && near(&j.rotation, &Matrix3::identity())
+            })
+            && chain.links.iter().skip(1).all(|l| {
+                let i = &l.inertia;
+                l.com.y == 0.0
+                    && l.com.z == 0.0
+                    && [
+                        i[(0, 1)],
+                        i[(0, 2)],
+                        i[(1, 0)],
+                        i[(1, 2)],
+                        i[(2, 0)],
+                        i[(2, 1)],
+                    ]
+                    .iter()
+                    .all(|v| *v == 0.0)
+            });
+        if !shape {
+            return None;
+        }
+        let l0 = chain.links.first()?;
+        Some(YawPlanarChain {
+            yaw_inertia: l0.inertia[(2, 2)] + l0.mass * (l0.com.x * l0.com.x + l0.com.y * l0.com.y),
+            height: j1.origin.z,
+            length: core::array::from_fn(|i| {
+                if i >= 1 && i + 1 < N {
+                    chain.joints[i + 1].origin.x
+                } else {
+                    0.0
+                }
+            }),
+            mass: core::array::from_fn(|i| chain.links[i].mass),
+            com: core::array::from_fn(|i| chain.links[i].com.x),
+            inertia: core::array::from_fn(|i| {
+                let t = &chain.links[i].inertia;
+                [t[(0, 0)], t[(1, 1)], t[(2, 2)]]
+            }),
+            gravity: -g.z,
+        })
+    }
+
+    /// The mass matrix `M(q)` and the bias `C(q, q̇) q̇ + g(q)` (the torques that give
+    /// `q̈ = 0`), in one pass.
+    pub fn terms(
+        &self,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+    ) -> (SMatrix<f64, N, N>, SVector<f64, N>) {
+        // Outward: each planar link's pitch, its joint's and centre of mass's place
+        // (r, h) in the plane, and the centre of mass's acceleration at q̈ = 0.
+        let (mut phi, mut rate) = (0.0, 0.0);
+        let mut joint = [0.0, self.height];
+        let mut joint_acc = [0.0, 0.0];
+        let mut origin = [[0.0; 2]; N];
+        let mut com = [[0.0; 2]; N];
+        let mut acc = [[0.0; 2]; N];
+        let mut sin_cos = [(0.0, 0.0); N];
+        for i in 1..N {
+            phi += q[i];
+            rate += qd[i];
+            let (s, c) = libm::sincos(phi);
+            let w2 = rate * rate;
+            origin[i] = joint;
+            com[i] = [joint[0] + self.com[i] * c, joint[1] + self.com[i] * s];
+            acc[i] = [
+                joint_acc[0] - self.com[i] * w2 * c,
+                joint_acc[1] - self.com[i] * w2 * s,
+            ];
+            joint = [joint[0] + self.length[i] * c, joint[1] + self.length[i] * s];
+            joint_acc = [
+                joint_acc[0] - self.length[i] * w2 * c,
+                joint_acc[1] - self.length[i] * w2 * s,
+            ];
+            sin_cos[i] = (s, c);
+        }
+        // Inward: composites of links k.. and, from them, row k of the planar block,
+        // joint k's velocity and gravity torques and ∂M₀₀/∂q_k.
+        let cross = |a: &[f64; 2], b: &[f64; 2]| a[0] * b[1] - a[1] * b[0];
+        let mut mm = SMatrix::<f64, N, N>::zeros();
+        let mut bias = SVector::<f64, N>::zeros();
+        let mut yaw = self.yaw_inertia;
+        let mut yaw_rate = 0.0; // Σ_k ∂M₀₀/∂q_k q̇_k
+        let (mut m, mut h, mut second, mut pitch) = (0.0, [0.0; 2], 0.0, 0.0);
+        let (mut rh, mut tilt, mut force, mut moment) = (0.0, 0.0, [0.0; 2], 0.0);
+        for k in (1..N).rev() {
+            let (mk, p, a) = (self.mass[k], com[k], acc[k]);
+            let [ia, ib, ic] = self.inertia[k];
+            let (s, c) = sin_cos[k];
+            m += mk;
+            h = [h[0] + mk * p[0], h[1] + mk * p[1]];
+            second += mk * (p[0] * p[0] + p[1] * p[1]);
+            pitch += ic;
+            rh += mk * p[0] * p[1];
+            tilt += (ia - ib) * s * c;
+            force = [force[0] + mk * a[0], force[1] + mk * a[1]];
+            moment += mk * cross(&p, &a);
+            yaw += mk * p[0] * p[0] + ia * s * s + ib * c * c;
+            let ok = origin[k];
+            // M_jk = Σ_{i≥k} m_i (p_i − o_j)·(p_i − o_k) + Σ_{i≥k} C_i for j ≤ k.
+            for j in 1..=k {
+                let oj = origin[j];
+                let v = second - (oj[0] + ok[0]) * h[0] - (oj[1] + ok[1]) * h[1]
+                    + (oj[0] * ok[0] + oj[1] * ok[1]) * m
+                    + pitch;
+                mm[(j, k)] = v;
+                mm[(k, j)] = v;
+            }
+            // ∂M₀₀/∂q_k = −2 Σ m_i r_i (h_i − h_ok) + 2 Σ (A_i − B_i) sin φ_i cos φ_i.
+            let d_yaw = 2.0 * (tilt - (rh - ok[1] * h[0]));
+            yaw_rate += d_yaw * qd[k];
+            bias[k] = moment - cross(&ok, &force) - 0.5 * d_yaw * qd[0] * qd[0]
+                + self.gravity * (h[0] - m * ok[0]);
+        }
+        mm[(0, 0)] = yaw;
+        bias[0] = qd[0] * yaw_rate;
+        (mm, bias)
+    }
+
+    /// Forward dynamics `q̈ = M⁻¹ (τ − C q̇ − g)`; `None` if `M` is not positive
+    /// definite (a malformed chain).
+    pub fn forward_dynamics(
+        &self,
+        q: &SVector<f64, N>,
+        qd: &SVector<f64, N>,
+        tau: &SVector<f64, N>,
+    ) -> Option<SVector<f64, N>> {
+        let (mm, bias) = self.terms(q, qd);
+        solve_spd(&mm, &(tau - bias))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::king_louie::KingLouieParams;
+    use crate::rigid_body::LinkInertia;
+
+    fn next(seed: &mut u64) -> f64 {
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (*seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    }
+
+    /// King Louie with `payload` kg at the gripper, as the plant merges it.
+    fn arm(payload: f64) -> SerialChain<4> {
+        let p = KingLouieParams::default();
+        let mut chain = p.chain;
+        chain.links[3] = chain.links[3].with_point_mass(payload, &p.end_effector);
+        chain
+    }
+
+    /// The closed form's `M`, bias and accelerations equal Newton–Euler's and the
+    /// composite-body algorithm's to rounding, over random states (both signs of every
+    /// angle and rate, beyond the joint range) and payloads from 0 to 3 lb.
+    #[test]
+    fn the_closed_form_is_the_general_chains_dynamics() {
+        let mut seed = 7;
+        let mut worst: [f64; 3] = [0.0; 3];
+        for trial in 0..500 {
+            let chain = arm(1.36 * (trial % 5) as f64 / 4.0);
+            let fast = YawPlanarChain::from_chain(&chain).expect("King Louie's shape");
+            let q = SVector::<f64, 4>::from_fn(|_, _| 6.0 * next(&mut seed));
+            let qd = SVector::<f64, 4>::from_fn(|_, _| 8.0 * next(&mut seed));
+            let tau = SVector::<f64, 4>::from_fn(|_, _| 20.0 * next(&mut seed));
+            let (mm, bias) = fast.terms(&q, &qd);
+            let want_m = chain.mass_matrix(&q);
+            let want_bias = chain.inverse_dynamics(&q, &qd, &SVector::zeros(), true);
+            let want_qdd = chain.forward_dynamics(&q, &qd, &tau).unwrap();
+            let qdd = fast.forward_dynamics(&q, &qd, &tau).unwrap();
+            worst[0] = worst[0].max((mm - want_m).amax() / want_m.amax());
+            worst[1] = worst[1].max((bias - want_bias).amax() / want_bias.amax().max(1.0));
+            worst[2] = worst[2].max((qdd - want_qdd).amax() / want_qdd.amax().max(1.0));
+        }
+        assert!(
+            worst[0] < 1e-13 && worst[1] < 1e-13 && worst[2] < 1e-12,
+            "{worst:?}"
+        );
+    }
+
+    /// Only the shape is taken in closed form: a centre of mass off a link's axis, a
+    /// product of inertia, a tilted joint or tilted gravity each keep the general
+    /// algorithms (and the closed form would be wrong for them: the first two couple
+    /// the yaw to the plane).
+    #[test]
+    fn any_other_chain_is_refused() {
+        let base = arm(0.5);
+        assert!(YawPlanarChain::from_chain(&base).is_some());
+        let mut off_axis = base;
+        off_axis.links[2].com.z = 0.01;
+        let mut product = base;
+        product.links[3].inertia[(0, 2)] = 1e-4;
+        product.links[3].inertia[(2, 0)] = 1e-4;
+        let mut tilted = base;
+        tilted.joints[2].rotation = crate::rigid_body::axis_angle(&Vector3::x(), 0.1);
+        let mut sideways = base;
+        sideways.gravity = Vector3::new(0.5, 0.0, -9.8);
+        let mut shifted = base;
+        shifted.joints[1].origin.y = 0.02;
+        for (name, chain) in [
+            ("centre of mass off the axis", off_axis),
+            ("product of inertia", product),
+            ("tilted joint", tilted),
+            ("sideways gravity", sideways),
+            ("joint 1 off the yaw axis", shifted),
+        ] {
+            assert!(YawPlanarChain::from_chain(&chain).is_none(), "{name}");
+            // The general algorithms see a different arm (the refusal matters).
+            let q = SVector::<f64, 4>::new(0.3, 0.5, -0.4, 0.7);
+            let fast = YawPlanarChain::from_chain(&base).unwrap();
+            let (a, b) = (
+                fast.forward_dynamics(&q, &q, &q).unwrap(),
+                chain.forward_dynamics(&q, &q, &q).unwrap(),
+            );
+            assert!((a - b).amax() > 1e-6, "{name}: {a} {b}");
+        }
+        // A chain of one joint has no plane.
+        let one = SerialChain::<1> {
+            joints: [base.joints[0]],
+            links: [LinkInertia::cylinder_x(1.0, 0.1, 0.3, Vector3::zeros())],
+            gravity: base.gravity,
+        };
+        assert!(YawPlanarChain::from_chain(&one).is_none());
+    }
+}
