@@ -438,7 +438,7 @@ impl<const N: usize> SerialChain<N> {
 /// (lower triangle read), `None` if `M` is not positive definite. nalgebra's
 /// `Cholesky` computes the same factor with bookkeeping that, at a chain's size, costs
 /// more than the arithmetic.
-pub(crate) fn solve_spd<const N: usize>(
+fn solve_spd<const N: usize>(
     m: &SMatrix<f64, N, N>,
     b: &SVector<f64, N>,
 ) -> Option<SVector<f64, N>> {
