@@ -35,7 +35,7 @@
 use crate::dynamics::{Measured, Plant};
 use crate::joint::AntagonisticJoint;
 use crate::linearize::ContinuousAffine;
-use crate::rigid_body::{axis_angle, JointFrame, LinkInertia, SerialChain};
+use crate::rigid_body::{axis_angle, christoffel, JointFrame, LinkInertia, SerialChain};
 use crate::units::{deg_to_rad, STANDARD_GRAVITY};
 use crate::urdf::{write_urdf, LinkVisual};
 use crate::yaw_planar::YawPlanarChain;
@@ -293,11 +293,16 @@ impl KingLouie {
 
     /// The rigid-body terms `M`, `M⁻¹`, `C` and `g` at `x`: one evaluation that every
     /// block of a control tick shares (the coupling split, the MRAC regressor's paper
-    /// form, Eq 12's inertia).
+    /// form, Eq 12's inertia). In closed form ([`YawPlanarChain`]) when the arm has
+    /// the shape, as the default arm does; by the general algorithms otherwise.
     pub fn terms(&self, x: &SVector<f64, STATES>) -> ArmTerms {
         let [qd, q, _, _] = split_state(x);
+        let c = match &self.closed_form {
+            Some(arm) => christoffel(&arm.mass_matrix_partials(&q), &qd),
+            None => self.loaded.coriolis_matrix(&q, &qd),
+        };
         ArmTerms {
-            c: self.loaded.coriolis_matrix(&q, &qd),
+            c,
             ..self.static_terms(x)
         }
     }
@@ -307,7 +312,11 @@ impl KingLouie {
     pub fn static_terms(&self, x: &SVector<f64, STATES>) -> ArmTerms {
         let [_, q, _, _] = split_state(x);
         let chain = &self.loaded;
-        let m = chain.mass_matrix(&q);
+        // The closed form's bias at rest is g.
+        let (m, g) = match &self.closed_form {
+            Some(arm) => arm.terms(&q, &SVector::zeros()),
+            None => (chain.mass_matrix(&q), chain.gravity(&q)),
+        };
         let minv = m
             .cholesky()
             .map(|c| c.inverse())
@@ -316,7 +325,7 @@ impl KingLouie {
             m,
             minv,
             c: SMatrix::zeros(),
-            g: chain.gravity(&q),
+            g,
         }
     }
 

@@ -402,18 +402,7 @@ impl<const N: usize> SerialChain<N> {
     /// `C_kj = Σ_i ½ (∂M_kj/∂q_i + ∂M_ki/∂q_j − ∂M_ij/∂q_k) q̇_i`, from the exact
     /// partial derivatives of [`Self::mass_matrix_partials`].
     pub fn coriolis_matrix(&self, q: &SVector<f64, N>, qd: &SVector<f64, N>) -> SMatrix<f64, N, N> {
-        let dm = self.mass_matrix_partials(q);
-        let mut c = SMatrix::<f64, N, N>::zeros();
-        for k in 0..N {
-            for j in 0..N {
-                let mut s = 0.0;
-                for i in 0..N {
-                    s += 0.5 * (dm[i][(k, j)] + dm[j][(k, i)] - dm[k][(i, j)]) * qd[i];
-                }
-                c[(k, j)] = s;
-            }
-        }
-        c
+        christoffel(&self.mass_matrix_partials(q), qd)
     }
 
     /// Forward dynamics `q̈ = M⁻¹ (τ − C q̇ − g)`. Returns `None` if `M` is not
@@ -432,6 +421,25 @@ impl<const N: usize> SerialChain<N> {
             &(tau - bias),
         )
     }
+}
+
+/// The Christoffel-symbol Coriolis matrix from the partial derivatives `dm[i] = ∂M/∂q_i`:
+/// `C_kj = Σ_i ½ (∂M_kj/∂q_i + ∂M_ki/∂q_j − ∂M_ij/∂q_k) q̇_i`.
+pub fn christoffel<const N: usize>(
+    dm: &[SMatrix<f64, N, N>; N],
+    qd: &SVector<f64, N>,
+) -> SMatrix<f64, N, N> {
+    let mut c = SMatrix::<f64, N, N>::zeros();
+    for k in 0..N {
+        for j in 0..N {
+            let mut s = 0.0;
+            for i in 0..N {
+                s += 0.5 * (dm[i][(k, j)] + dm[j][(k, i)] - dm[k][(i, j)]) * qd[i];
+            }
+            c[(k, j)] = s;
+        }
+    }
+    c
 }
 
 /// `M⁻¹ b` for a symmetric positive definite `M` by its Cholesky factor `M = L Lᵀ`

@@ -199,6 +199,75 @@ impl<const N: usize> YawPlanarChain<N> {
         (mm, bias)
     }
 
+    /// The partial derivatives `∂M/∂q_i` for every joint `i`, exactly. Nothing depends
+    /// on the yaw. `∂M₀₀/∂q_i` is the composite sum of [`Self::terms`]. Turning pitch
+    /// joint `i` turns every point beyond it about joint `i`'s place `o_i`
+    /// (`δx = (x − o_i)` turned by 90°), so with `a = max(j, k)`, `b = min(j, k)` and
+    /// `Σ_{l≥x} m_l (p_l − u) × (p_l − v) = (v − u) × h_x + m_x u × v` (2-D cross
+    /// products, `m_x`, `h_x` the mass and first moment of links `x..`), the planar
+    /// entry `M_jk` has the derivative 0 for `i ≤ b` (all of it turns together),
+    /// `Σ_{l≥a} m_l [(p_l − o_i) × (p_l − o_a) + (p_l − o_a) × (p_l − o_b)]` for
+    /// `b < i ≤ a`, and `Σ_{l≥i} m_l [(p_l − o_i) × (p_l − o_j) + (p_l − o_i) × (p_l − o_k)]`
+    /// for `i > a`; the links' own inertias about the pitch axis do not change.
+    pub fn mass_matrix_partials(&self, q: &SVector<f64, N>) -> [SMatrix<f64, N, N>; N] {
+        // Joint places, then the composites of links x.. (mass, first moment) and
+        // ∂M₀₀/∂q_x, from the tip.
+        let mut phi = 0.0;
+        let mut joint = [0.0, self.height];
+        let mut origin = [[0.0; 2]; N];
+        let mut com = [[0.0; 2]; N];
+        let mut sin_cos = [(0.0, 0.0); N];
+        for i in 1..N {
+            phi += q[i];
+            let (s, c) = libm::sincos(phi);
+            origin[i] = joint;
+            com[i] = [joint[0] + self.com[i] * c, joint[1] + self.com[i] * s];
+            joint = [joint[0] + self.length[i] * c, joint[1] + self.length[i] * s];
+            sin_cos[i] = (s, c);
+        }
+        let cross = |a: &[f64; 2], b: &[f64; 2]| a[0] * b[1] - a[1] * b[0];
+        let mut mass = [0.0; N];
+        let mut moment = [[0.0; 2]; N];
+        let mut d_yaw = [0.0; N];
+        let (mut m, mut h, mut rh, mut tilt) = (0.0, [0.0; 2], 0.0, 0.0);
+        for k in (1..N).rev() {
+            let (mk, p) = (self.mass[k], com[k]);
+            let [ia, ib, _] = self.inertia[k];
+            let (s, c) = sin_cos[k];
+            m += mk;
+            h = [h[0] + mk * p[0], h[1] + mk * p[1]];
+            rh += mk * p[0] * p[1];
+            tilt += (ia - ib) * s * c;
+            mass[k] = m;
+            moment[k] = h;
+            d_yaw[k] = 2.0 * (tilt - (rh - origin[k][1] * h[0]));
+        }
+        // Σ_{l≥x} m_l (p_l − u) × (p_l − v).
+        let pair = |x: usize, u: &[f64; 2], v: &[f64; 2]| {
+            cross(&[v[0] - u[0], v[1] - u[1]], &moment[x]) + mass[x] * cross(u, v)
+        };
+        let mut dm = [SMatrix::<f64, N, N>::zeros(); N];
+        for (i, di) in dm.iter_mut().enumerate().skip(1) {
+            di[(0, 0)] = d_yaw[i];
+            let oi = origin[i];
+            for a in 1..N {
+                for b in 1..=a {
+                    let (oa, ob) = (origin[a], origin[b]);
+                    let v = if i <= b {
+                        0.0
+                    } else if i <= a {
+                        pair(a, &oi, &oa) + pair(a, &oa, &ob)
+                    } else {
+                        pair(i, &oi, &oa) + pair(i, &oi, &ob)
+                    };
+                    di[(a, b)] = v;
+                    di[(b, a)] = v;
+                }
+            }
+        }
+        dm
+    }
+
     /// Forward dynamics `q̈ = M⁻¹ (τ − C q̇ − g)`; `None` if `M` is not positive
     /// definite (a malformed chain).
     pub fn forward_dynamics(
@@ -302,6 +371,32 @@ mod tests {
             worst[0] < 1e-13 && worst[1] < 1e-13 && worst[2] < 1e-12,
             "{worst:?}"
         );
+    }
+
+    /// The closed form's `∂M/∂q` equal the general chain's exact partials to rounding,
+    /// and with them the Christoffel `C`; a mutated case of the three fails.
+    #[test]
+    fn the_closed_forms_partials_are_the_general_chains() {
+        let mut seed = 11;
+        let mut worst: f64 = 0.0;
+        for trial in 0..300 {
+            let chain = arm(1.36 * (trial % 4) as f64 / 3.0);
+            let fast = YawPlanarChain::from_chain(&chain).unwrap();
+            let q = SVector::<f64, 4>::from_fn(|_, _| 6.0 * next(&mut seed));
+            let qd = SVector::<f64, 4>::from_fn(|_, _| 8.0 * next(&mut seed));
+            let (dm, want) = (
+                fast.mass_matrix_partials(&q),
+                chain.mass_matrix_partials(&q),
+            );
+            let scale = want.iter().map(|d| d.amax()).fold(0.0, f64::max);
+            for (d, w) in dm.iter().zip(&want) {
+                worst = worst.max((d - w).amax() / scale);
+            }
+            let c = crate::rigid_body::christoffel(&dm, &qd);
+            let want_c = chain.coriolis_matrix(&q, &qd);
+            worst = worst.max((c - want_c).amax() / want_c.amax().max(1e-3));
+        }
+        assert!(worst < 1e-13, "{worst}");
     }
 
     /// Only the shape is taken in closed form: a centre of mass off a link's axis, a
