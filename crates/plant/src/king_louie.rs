@@ -135,7 +135,8 @@ pub struct KingLouie {
     /// `params.chain` with the payload merged into link 4.
     loaded: SerialChain<JOINTS>,
     /// `loaded` in closed form, when it has the shape (the default arm's does): the
-    /// truth's forward dynamics then take a tenth of the general algorithms' work.
+    /// truth's forward dynamics and the arm terms then take about a tenth of the
+    /// general algorithms' floating-point operations.
     closed_form: Option<YawPlanarChain<JOINTS>>,
 }
 
@@ -511,6 +512,46 @@ mod tests {
             dx.fixed_rows_mut::<4>(0).copy_from(&qdd);
             dx.fixed_rows_mut::<4>(4).copy_from(&qd);
             dx
+        }
+    }
+
+    /// The plant's derivative and the controller's arm terms come from the closed form
+    /// at every payload `set_payload` sets (so it follows the payload), and equal the
+    /// general algorithms' on the same chain to rounding, end stops and friction
+    /// included.
+    #[test]
+    fn the_closed_form_follows_the_payload_and_equals_the_general_algorithms() {
+        let mut rng = Rng::new(21);
+        let mut params = KingLouieParams::default();
+        for j in &mut params.joints {
+            j.friction = 0.3;
+        }
+        let mut arm = KingLouie::new(params);
+        for payload in [0.0, 0.7, 3.0 * KG_PER_LB, 0.0] {
+            arm.set_payload(payload);
+            assert!(arm.closed_form.is_some(), "{payload}");
+            assert_eq!(
+                arm.closed_form,
+                crate::yaw_planar::YawPlanarChain::from_chain(arm.chain())
+            );
+            let mut general = arm;
+            general.closed_form = None;
+            for _ in 0..50 {
+                let x = SVector::<f64, STATES>::from_fn(|i, _| match i / JOINTS {
+                    0 => rng.uniform_in(-3.0, 3.0),
+                    1 => rng.uniform_in(-2.5, 2.5), // beyond the ±120° stops too
+                    _ => rng.uniform_in(0.0, 20.0 * PA_PER_PSI),
+                });
+                let u = SVector::<f64, INPUTS>::from_fn(|_, _| rng.uniform_in(0.0, 140e3));
+                let (a, b) = (arm.derivative(0.0, &x, &u), general.derivative(0.0, &x, &u));
+                assert!(a.iter().all(|v| v.is_finite()), "{a}");
+                assert!((a - b).amax() <= 1e-11 * b.amax(), "{a} {b}");
+                let (ta, tb) = (arm.terms(&x), general.terms(&x));
+                for (p, q) in [(ta.m, tb.m), (ta.minv, tb.minv), (ta.c, tb.c)] {
+                    assert!((p - q).amax() <= 1e-12 * q.amax().max(1.0), "{p} {q}");
+                }
+                assert!((ta.g - tb.g).amax() <= 1e-12 * tb.g.amax(), "{}", ta.g);
+            }
         }
     }
 

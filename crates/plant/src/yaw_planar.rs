@@ -2,17 +2,21 @@
 //!
 //! Joint 0 turns about the vertical; joints 1… turn about parallel horizontal axes at
 //! right angles to it, so links 1… move in one vertical plane that turns with joint 0.
+//! (Joints are counted from 0 here; the README and King Louie's docs count from 1.)
 //! When every planar link's centre of mass lies on its own x axis (the line to the next
-//! joint) and its inertia tensor is diagonal in its frame, the kinetic energy splits:
+//! joint) and its inertia tensor is diagonal in its frame, the kinetic energy splits
+//! (the split itself needs only the centre of mass in the plane and no products of
+//! inertia with the pitch axis; the rest keeps the closed form short):
 //!
 //! ```text
-//! T = ½ M₀₀(q) q̇₀² + ½ q̇ₚᵀ Mₚ(q) q̇ₚ,   M₀₀ = J₀ + Σᵢ (mᵢ rᵢ² + Aᵢ sin²φᵢ + Bᵢ cos²φᵢ)
+//! T = ½ M₀₀(q) q̇₀² + ½ q̇ₚᵀ Mₚ(q) q̇ₚ,   M₀₀ = I₀ + Σᵢ (mᵢ rᵢ² + Aᵢ sin²φᵢ + Bᵢ cos²φᵢ)
 //! ```
 //!
-//! with `φᵢ = q₁ + … + qᵢ` link `i`'s pitch, `rᵢ` its centre of mass's distance from the
-//! vertical axis, `Aᵢ, Bᵢ` its inertia about its own x and y axes (the vertical is
-//! `(sin φ, cos φ, 0)` in its frame) and `Mₚ` the planar chain's mass matrix, with the
-//! inertia `Cᵢ` about the pitch axis. Lagrange's equations then read
+//! with `I₀` link 0's inertia about the yaw axis, `φᵢ = q₁ + … + qᵢ` link `i`'s pitch,
+//! `rᵢ` its centre of mass's radial coordinate (signed: the plane's horizontal axis),
+//! `Aᵢ, Bᵢ` its inertia about its own x and y axes (the vertical is `(sin φ, cos φ, 0)`
+//! in its frame) and `Mₚ` the planar chain's mass matrix, with the inertia `Cᵢ` about
+//! the pitch axis. Lagrange's equations then read
 //!
 //! ```text
 //! M₀₀ q̈₀ + q̇₀ Σⱼ ∂ⱼM₀₀ q̇ⱼ = τ₀
@@ -23,14 +27,14 @@
 //! from joint `j` to it turned by 90°) and `aᵢ` its acceleration at `q̈ = 0`. Every sum
 //! over `i ≥ j` is a composite of the links from `j` on (mass, first and second
 //! moments), so one pass from the tip gives `M`, the velocity terms and gravity in
-//! about 200 floating-point operations for King Louie, where the general
-//! [`SerialChain`] algorithms (Newton–Euler and the composite-body mass matrix in 3-D)
-//! take about 2800. Both are the same equations of motion: the tests hold them equal
-//! to rounding on random states.
+//! about 300 floating-point operations and three `sincos` for King Louie, where the
+//! general [`SerialChain`] algorithms (Newton–Euler and the composite-body mass matrix
+//! in 3-D) take about 2800. Both are the same equations of motion: the tests hold them
+//! equal to rounding on random states and random chains of this shape.
 //!
-//! [`YawPlanarChain::from_chain`] recognises the shape (exactly: the zeros it relies on
-//! must be zeros) and returns `None` for any other chain, which then keeps the general
-//! algorithms.
+//! [`YawPlanarChain::from_chain`] recognises the shape (the zeros it relies on must be
+//! zeros; rotations to 1e-15 of their entries) and returns `None` for any other chain,
+//! which then keeps the general algorithms.
 
 use crate::rigid_body::SerialChain;
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
@@ -67,7 +71,12 @@ impl<const N: usize> YawPlanarChain<N> {
         if N < 2 {
             return None;
         }
-        let near = |a: &Matrix3<f64>, b: &Matrix3<f64>| (a - b).amax() <= 1e-15;
+        // Entry by entry, so that a NaN fails the test (`amax` would pass it over).
+        let near = |a: &Matrix3<f64>, b: &Matrix3<f64>| {
+            a.iter()
+                .zip(b.iter())
+                .all(|(x, y)| libm::fabs(x - y) <= 1e-15)
+        };
         let pitch_frame = Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0);
         let g = chain.gravity;
         let (j0, j1) = (chain.joints.first()?, chain.joints.get(1)?);
@@ -122,6 +131,27 @@ impl<const N: usize> YawPlanarChain<N> {
         })
     }
 
+    /// Each planar link's place at `q` (index 0 unused): its joint's and centre of
+    /// mass's coordinates `(r, h)` in the plane, and its pitch's sine and cosine.
+    fn places(&self, q: &SVector<f64, N>) -> Places<N> {
+        let mut phi = 0.0;
+        let mut joint = [0.0, self.height];
+        let mut out = Places {
+            joint: [[0.0; 2]; N],
+            com: [[0.0; 2]; N],
+            sin_cos: [(0.0, 0.0); N],
+        };
+        for i in 1..N {
+            phi += q[i];
+            let (s, c) = libm::sincos(phi);
+            out.joint[i] = joint;
+            out.com[i] = [joint[0] + self.com[i] * c, joint[1] + self.com[i] * s];
+            out.sin_cos[i] = (s, c);
+            joint = [joint[0] + self.length[i] * c, joint[1] + self.length[i] * s];
+        }
+        out
+    }
+
     /// The mass matrix `M(q)` and the bias `C(q, q̇) q̇ + g(q)` (the torques that give
     /// `q̈ = 0`), in one pass.
     pub fn terms(
@@ -129,74 +159,66 @@ impl<const N: usize> YawPlanarChain<N> {
         q: &SVector<f64, N>,
         qd: &SVector<f64, N>,
     ) -> (SMatrix<f64, N, N>, SVector<f64, N>) {
-        // Outward: each planar link's pitch, its joint's and centre of mass's place
-        // (r, h) in the plane, and the centre of mass's acceleration at q̈ = 0.
-        let (mut phi, mut rate) = (0.0, 0.0);
-        let mut joint = [0.0, self.height];
+        let places = self.places(q);
+        // Outward: each centre of mass's acceleration at q̈ = 0 (the centripetal terms
+        // of the links before it and its own).
+        let mut rate = 0.0;
         let mut joint_acc = [0.0, 0.0];
-        let mut origin = [[0.0; 2]; N];
-        let mut com = [[0.0; 2]; N];
         let mut acc = [[0.0; 2]; N];
-        let mut sin_cos = [(0.0, 0.0); N];
         for i in 1..N {
-            phi += q[i];
             rate += qd[i];
-            let (s, c) = libm::sincos(phi);
+            let (s, c) = places.sin_cos[i];
             let w2 = rate * rate;
-            origin[i] = joint;
-            com[i] = [joint[0] + self.com[i] * c, joint[1] + self.com[i] * s];
             acc[i] = [
                 joint_acc[0] - self.com[i] * w2 * c,
                 joint_acc[1] - self.com[i] * w2 * s,
             ];
-            joint = [joint[0] + self.length[i] * c, joint[1] + self.length[i] * s];
             joint_acc = [
                 joint_acc[0] - self.length[i] * w2 * c,
                 joint_acc[1] - self.length[i] * w2 * s,
             ];
-            sin_cos[i] = (s, c);
         }
         // Inward: composites of links k.. and, from them, row k of the planar block,
         // joint k's velocity and gravity torques and ∂M₀₀/∂q_k.
-        let cross = |a: &[f64; 2], b: &[f64; 2]| a[0] * b[1] - a[1] * b[0];
-        let mut mm = SMatrix::<f64, N, N>::zeros();
+        let mut mass_matrix = SMatrix::<f64, N, N>::zeros();
         let mut bias = SVector::<f64, N>::zeros();
-        let mut yaw = self.yaw_inertia;
-        let mut yaw_rate = 0.0; // Σ_k ∂M₀₀/∂q_k q̇_k
-        let (mut m, mut h, mut second, mut pitch) = (0.0, [0.0; 2], 0.0, 0.0);
-        let (mut rh, mut tilt, mut force, mut moment) = (0.0, 0.0, [0.0; 2], 0.0);
+        let mut m00 = self.yaw_inertia;
+        let mut m00_dot = 0.0; // Σ_k ∂M₀₀/∂q_k q̇_k
+        let (mut m, mut first, mut second) = (0.0, [0.0; 2], 0.0);
+        let (mut pitch_inertia, mut rh, mut tilt) = (0.0, 0.0, 0.0);
+        let (mut force, mut torque) = ([0.0; 2], 0.0); // Σ m a, Σ m p × a
         for k in (1..N).rev() {
-            let (mk, p, a) = (self.mass[k], com[k], acc[k]);
+            let (mk, p, a) = (self.mass[k], places.com[k], acc[k]);
             let [ia, ib, ic] = self.inertia[k];
-            let (s, c) = sin_cos[k];
+            let (s, c) = places.sin_cos[k];
             m += mk;
-            h = [h[0] + mk * p[0], h[1] + mk * p[1]];
+            first = [first[0] + mk * p[0], first[1] + mk * p[1]];
             second += mk * (p[0] * p[0] + p[1] * p[1]);
-            pitch += ic;
+            pitch_inertia += ic;
             rh += mk * p[0] * p[1];
             tilt += (ia - ib) * s * c;
             force = [force[0] + mk * a[0], force[1] + mk * a[1]];
-            moment += mk * cross(&p, &a);
-            yaw += mk * p[0] * p[0] + ia * s * s + ib * c * c;
-            let ok = origin[k];
+            torque += mk * cross(&p, &a);
+            m00 += mk * p[0] * p[0] + ia * s * s + ib * c * c;
+            let ok = places.joint[k];
             // M_jk = Σ_{i≥k} m_i (p_i − o_j)·(p_i − o_k) + Σ_{i≥k} C_i for j ≤ k.
             for j in 1..=k {
-                let oj = origin[j];
-                let v = second - (oj[0] + ok[0]) * h[0] - (oj[1] + ok[1]) * h[1]
+                let oj = places.joint[j];
+                let v = second - (oj[0] + ok[0]) * first[0] - (oj[1] + ok[1]) * first[1]
                     + (oj[0] * ok[0] + oj[1] * ok[1]) * m
-                    + pitch;
-                mm[(j, k)] = v;
-                mm[(k, j)] = v;
+                    + pitch_inertia;
+                mass_matrix[(j, k)] = v;
+                mass_matrix[(k, j)] = v;
             }
             // ∂M₀₀/∂q_k = −2 Σ m_i r_i (h_i − h_ok) + 2 Σ (A_i − B_i) sin φ_i cos φ_i.
-            let d_yaw = 2.0 * (tilt - (rh - ok[1] * h[0]));
-            yaw_rate += d_yaw * qd[k];
-            bias[k] = moment - cross(&ok, &force) - 0.5 * d_yaw * qd[0] * qd[0]
-                + self.gravity * (h[0] - m * ok[0]);
+            let dm00 = 2.0 * (tilt - (rh - ok[1] * first[0]));
+            m00_dot += dm00 * qd[k];
+            bias[k] = torque - cross(&ok, &force) - 0.5 * dm00 * qd[0] * qd[0]
+                + self.gravity * (first[0] - m * ok[0]);
         }
-        mm[(0, 0)] = yaw;
-        bias[0] = qd[0] * yaw_rate;
-        (mm, bias)
+        mass_matrix[(0, 0)] = m00;
+        bias[0] = qd[0] * m00_dot;
+        (mass_matrix, bias)
     }
 
     /// The partial derivatives `∂M/∂q_i` for every joint `i`, exactly. Nothing depends
@@ -210,49 +232,35 @@ impl<const N: usize> YawPlanarChain<N> {
     /// `b < i ≤ a`, and `Σ_{l≥i} m_l [(p_l − o_i) × (p_l − o_j) + (p_l − o_i) × (p_l − o_k)]`
     /// for `i > a`; the links' own inertias about the pitch axis do not change.
     pub fn mass_matrix_partials(&self, q: &SVector<f64, N>) -> [SMatrix<f64, N, N>; N] {
-        // Joint places, then the composites of links x.. (mass, first moment) and
-        // ∂M₀₀/∂q_x, from the tip.
-        let mut phi = 0.0;
-        let mut joint = [0.0, self.height];
-        let mut origin = [[0.0; 2]; N];
-        let mut com = [[0.0; 2]; N];
-        let mut sin_cos = [(0.0, 0.0); N];
-        for i in 1..N {
-            phi += q[i];
-            let (s, c) = libm::sincos(phi);
-            origin[i] = joint;
-            com[i] = [joint[0] + self.com[i] * c, joint[1] + self.com[i] * s];
-            joint = [joint[0] + self.length[i] * c, joint[1] + self.length[i] * s];
-            sin_cos[i] = (s, c);
-        }
-        let cross = |a: &[f64; 2], b: &[f64; 2]| a[0] * b[1] - a[1] * b[0];
+        let places = self.places(q);
+        // The composites of links x.. (mass, first moment) and ∂M₀₀/∂q_x, from the tip.
         let mut mass = [0.0; N];
-        let mut moment = [[0.0; 2]; N];
-        let mut d_yaw = [0.0; N];
-        let (mut m, mut h, mut rh, mut tilt) = (0.0, [0.0; 2], 0.0, 0.0);
+        let mut first_moment = [[0.0; 2]; N];
+        let mut dm00 = [0.0; N];
+        let (mut m, mut first, mut rh, mut tilt) = (0.0, [0.0; 2], 0.0, 0.0);
         for k in (1..N).rev() {
-            let (mk, p) = (self.mass[k], com[k]);
+            let (mk, p) = (self.mass[k], places.com[k]);
             let [ia, ib, _] = self.inertia[k];
-            let (s, c) = sin_cos[k];
+            let (s, c) = places.sin_cos[k];
             m += mk;
-            h = [h[0] + mk * p[0], h[1] + mk * p[1]];
+            first = [first[0] + mk * p[0], first[1] + mk * p[1]];
             rh += mk * p[0] * p[1];
             tilt += (ia - ib) * s * c;
             mass[k] = m;
-            moment[k] = h;
-            d_yaw[k] = 2.0 * (tilt - (rh - origin[k][1] * h[0]));
+            first_moment[k] = first;
+            dm00[k] = 2.0 * (tilt - (rh - places.joint[k][1] * first[0]));
         }
         // Σ_{l≥x} m_l (p_l − u) × (p_l − v).
         let pair = |x: usize, u: &[f64; 2], v: &[f64; 2]| {
-            cross(&[v[0] - u[0], v[1] - u[1]], &moment[x]) + mass[x] * cross(u, v)
+            cross(&[v[0] - u[0], v[1] - u[1]], &first_moment[x]) + mass[x] * cross(u, v)
         };
         let mut dm = [SMatrix::<f64, N, N>::zeros(); N];
         for (i, di) in dm.iter_mut().enumerate().skip(1) {
-            di[(0, 0)] = d_yaw[i];
-            let oi = origin[i];
+            di[(0, 0)] = dm00[i];
+            let oi = places.joint[i];
             for a in 1..N {
                 for b in 1..=a {
-                    let (oa, ob) = (origin[a], origin[b]);
+                    let (oa, ob) = (places.joint[a], places.joint[b]);
                     let v = if i <= b {
                         0.0
                     } else if i <= a {
@@ -276,19 +284,19 @@ impl<const N: usize> YawPlanarChain<N> {
         qd: &SVector<f64, N>,
         tau: &SVector<f64, N>,
     ) -> Option<SVector<f64, N>> {
-        let (mm, bias) = self.terms(q, qd);
+        let (mass_matrix, bias) = self.terms(q, qd);
         let b = tau - bias;
         // M is block diagonal: the yaw alone, then the planar block by LDLᵀ (one
         // division per pivot and no square roots: a general Cholesky's chain of
         // square roots and divisions cost more than the rest of this function).
-        let yaw = mm[(0, 0)];
-        if yaw.is_nan() || yaw <= 0.0 {
+        let m00 = mass_matrix[(0, 0)];
+        if m00.is_nan() || m00 <= 0.0 {
             return None;
         }
         let mut l = [[0.0; N]; N];
         let (mut d, mut d_inv) = ([0.0; N], [0.0; N]);
         for j in 1..N {
-            let mut dj = mm[(j, j)];
+            let mut dj = mass_matrix[(j, j)];
             for k in 1..j {
                 dj -= l[j][k] * l[j][k] * d[k];
             }
@@ -298,7 +306,7 @@ impl<const N: usize> YawPlanarChain<N> {
             d[j] = dj;
             d_inv[j] = 1.0 / dj;
             for i in j + 1..N {
-                let mut v = mm[(i, j)];
+                let mut v = mass_matrix[(i, j)];
                 for k in 1..j {
                     v -= l[i][k] * l[j][k] * d[k];
                 }
@@ -306,7 +314,7 @@ impl<const N: usize> YawPlanarChain<N> {
             }
         }
         let mut x = b;
-        x[0] = b[0] / yaw;
+        x[0] = b[0] / m00;
         for i in 1..N {
             for k in 1..i {
                 x[i] -= l[i][k] * x[k];
@@ -324,17 +332,46 @@ impl<const N: usize> YawPlanarChain<N> {
     }
 }
 
+/// A planar chain's places at one configuration (see [`YawPlanarChain::places`]).
+struct Places<const N: usize> {
+    joint: [[f64; 2]; N],
+    com: [[f64; 2]; N],
+    sin_cos: [(f64, f64); N],
+}
+
+/// The 2-D cross product `a × b` in the plane's `(r, h)` coordinates.
+fn cross(a: &[f64; 2], b: &[f64; 2]) -> f64 {
+    a[0] * b[1] - a[1] * b[0]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::king_louie::KingLouieParams;
-    use crate::rigid_body::LinkInertia;
+    use crate::rigid_body::{axis_angle, christoffel, JointFrame, LinkInertia};
 
     fn next(seed: &mut u64) -> f64 {
         *seed = seed
             .wrapping_mul(6364136223846793005)
             .wrapping_add(1442695040888963407);
         (*seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    }
+
+    /// The largest entry of `a − b` over `scale`; infinite if either holds a NaN (so a
+    /// NaN can never pass as agreement).
+    fn gap<const R: usize, const C: usize>(
+        a: &SMatrix<f64, R, C>,
+        b: &SMatrix<f64, R, C>,
+        scale: f64,
+    ) -> f64 {
+        a.iter().zip(b.iter()).fold(0.0, |w, (x, y)| {
+            let d = libm::fabs(x - y) / scale;
+            if d.is_nan() {
+                f64::INFINITY
+            } else {
+                w.max(d)
+            }
+        })
     }
 
     /// King Louie with `payload` kg at the gripper, as the plant merges it.
@@ -345,95 +382,175 @@ mod tests {
         chain
     }
 
-    /// The closed form's `M`, bias and accelerations equal Newton–Euler's and the
-    /// composite-body algorithm's to rounding, over random states (both signs of every
-    /// angle and rate, beyond the joint range) and payloads from 0 to 3 lb.
-    #[test]
-    fn the_closed_form_is_the_general_chains_dynamics() {
-        let mut seed = 7;
-        let mut worst: [f64; 3] = [0.0; 3];
-        for trial in 0..500 {
-            let chain = arm(1.36 * (trial % 5) as f64 / 4.0);
-            let fast = YawPlanarChain::from_chain(&chain).expect("King Louie's shape");
-            let q = SVector::<f64, 4>::from_fn(|_, _| 6.0 * next(&mut seed));
-            let qd = SVector::<f64, 4>::from_fn(|_, _| 8.0 * next(&mut seed));
-            let tau = SVector::<f64, 4>::from_fn(|_, _| 20.0 * next(&mut seed));
-            let (mm, bias) = fast.terms(&q, &qd);
+    /// A random chain of this shape with `N` joints: link 0 with its centre of mass off
+    /// the yaw axis and a full inertia tensor, signed lengths and centres of mass, one
+    /// massless planar link when `N > 2`.
+    fn random_chain<const N: usize>(seed: &mut u64) -> SerialChain<N> {
+        let mut pos = |lo: f64, hi: f64| lo + (hi - lo) * (next(seed) + 0.5);
+        let joints = core::array::from_fn(|i| JointFrame {
+            origin: match i {
+                0 => Vector3::zeros(),
+                1 => Vector3::new(0.0, 0.0, pos(-0.2, 0.3)),
+                _ => Vector3::new(pos(-0.4, 0.4), 0.0, 0.0),
+            },
+            rotation: if i == 1 {
+                axis_angle(&Vector3::x(), core::f64::consts::FRAC_PI_2)
+            } else {
+                Matrix3::identity()
+            },
+            axis: Vector3::z(),
+        });
+        let links = core::array::from_fn(|i| {
+            if i == 0 {
+                let g = Matrix3::from_fn(|_, _| pos(-0.1, 0.1));
+                LinkInertia {
+                    mass: pos(0.1, 1.0),
+                    com: Vector3::new(pos(-0.1, 0.1), pos(-0.1, 0.1), pos(0.0, 0.1)),
+                    inertia: g * g.transpose() + Matrix3::identity() * 0.01,
+                }
+            } else {
+                let mass = if i == 2 { 0.0 } else { pos(0.05, 1.5) };
+                LinkInertia {
+                    mass,
+                    com: Vector3::new(pos(-0.2, 0.3), 0.0, 0.0),
+                    inertia: Matrix3::from_diagonal(&Vector3::new(
+                        pos(1e-4, 0.02),
+                        pos(1e-4, 0.02),
+                        pos(1e-4, 0.02),
+                    )),
+                }
+            }
+        });
+        SerialChain {
+            joints,
+            links,
+            gravity: Vector3::new(0.0, 0.0, -pos(0.0, 12.0)),
+        }
+    }
+
+    /// `M`, the bias, `q̈` and `∂M/∂q` (and with them the Christoffel `C`) of the closed
+    /// form against the general algorithms on `chain` at random states (both signs of
+    /// every angle and rate, beyond any joint range); the largest relative gap of each.
+    fn worst_gaps<const N: usize>(
+        chain: &SerialChain<N>,
+        seed: &mut u64,
+        trials: usize,
+    ) -> [f64; 4] {
+        let fast = YawPlanarChain::from_chain(chain).expect("the shape");
+        let mut worst = [0.0f64; 4];
+        for _ in 0..trials {
+            let q = SVector::<f64, N>::from_fn(|_, _| 6.0 * next(seed));
+            let qd = SVector::<f64, N>::from_fn(|_, _| 8.0 * next(seed));
+            let tau = SVector::<f64, N>::from_fn(|_, _| 20.0 * next(seed));
+            let (mass, bias) = fast.terms(&q, &qd);
             let want_m = chain.mass_matrix(&q);
             let want_bias = chain.inverse_dynamics(&q, &qd, &SVector::zeros(), true);
             let want_qdd = chain.forward_dynamics(&q, &qd, &tau).unwrap();
             let qdd = fast.forward_dynamics(&q, &qd, &tau).unwrap();
-            worst[0] = worst[0].max((mm - want_m).amax() / want_m.amax());
-            worst[1] = worst[1].max((bias - want_bias).amax() / want_bias.amax().max(1.0));
-            worst[2] = worst[2].max((qdd - want_qdd).amax() / want_qdd.amax().max(1.0));
-        }
-        assert!(
-            worst[0] < 1e-13 && worst[1] < 1e-13 && worst[2] < 1e-12,
-            "{worst:?}"
-        );
-    }
-
-    /// The closed form's `∂M/∂q` equal the general chain's exact partials to rounding,
-    /// and with them the Christoffel `C`; a mutated case of the three fails.
-    #[test]
-    fn the_closed_forms_partials_are_the_general_chains() {
-        let mut seed = 11;
-        let mut worst: f64 = 0.0;
-        for trial in 0..300 {
-            let chain = arm(1.36 * (trial % 4) as f64 / 3.0);
-            let fast = YawPlanarChain::from_chain(&chain).unwrap();
-            let q = SVector::<f64, 4>::from_fn(|_, _| 6.0 * next(&mut seed));
-            let qd = SVector::<f64, 4>::from_fn(|_, _| 8.0 * next(&mut seed));
+            worst[0] = worst[0].max(gap(&mass, &want_m, want_m.amax()));
+            worst[1] = worst[1].max(gap(&bias, &want_bias, want_bias.amax().max(1.0)));
+            worst[2] = worst[2].max(gap(&qdd, &want_qdd, want_qdd.amax().max(1.0)));
             let (dm, want) = (
                 fast.mass_matrix_partials(&q),
                 chain.mass_matrix_partials(&q),
             );
-            let scale = want.iter().map(|d| d.amax()).fold(0.0, f64::max);
+            let scale = want.iter().map(|d| d.amax()).fold(1e-9, f64::max);
             for (d, w) in dm.iter().zip(&want) {
-                worst = worst.max((d - w).amax() / scale);
+                worst[3] = worst[3].max(gap(d, w, scale));
             }
-            let c = crate::rigid_body::christoffel(&dm, &qd);
+            let c = christoffel(&dm, &qd);
             let want_c = chain.coriolis_matrix(&q, &qd);
-            worst = worst.max((c - want_c).amax() / want_c.amax().max(1e-3));
+            worst[3] = worst[3].max(gap(&c, &want_c, want_c.amax().max(1e-3)));
         }
-        assert!(worst < 1e-13, "{worst}");
+        worst
     }
 
-    /// Only the shape is taken in closed form: a centre of mass off a link's axis, a
-    /// product of inertia, a tilted joint or tilted gravity each keep the general
-    /// algorithms (and the closed form would be wrong for them: the first two couple
-    /// the yaw to the plane).
+    /// King Louie at payloads 0 to 3 lb: the closed form's `M`, bias, `q̈` and `∂M/∂q`
+    /// equal Newton–Euler's, the composite-body algorithm's and the exact partials to
+    /// rounding. (Checked by hand that each of three mutations fails it: the sign of
+    /// the yaw's centrifugal term, of the inertia difference `A − B`, of one term of
+    /// the partials' middle case.)
+    #[test]
+    fn the_closed_form_is_the_general_chains_dynamics() {
+        let mut seed = 7;
+        for k in 0..5 {
+            let w = worst_gaps(&arm(1.36 * k as f64 / 4.0), &mut seed, 100);
+            assert!(
+                w[0] < 1e-13 && w[1] < 1e-13 && w[2] < 1e-12 && w[3] < 1e-13,
+                "{w:?}"
+            );
+        }
+    }
+
+    /// The same on random chains of the shape with 2, 3 and 5 joints.
+    #[test]
+    fn random_chains_of_the_shape_agree_too() {
+        let mut seed = 3;
+        for _ in 0..20 {
+            let w2 = worst_gaps(&random_chain::<2>(&mut seed), &mut seed, 10);
+            let w3 = worst_gaps(&random_chain::<3>(&mut seed), &mut seed, 10);
+            let w5 = worst_gaps(&random_chain::<5>(&mut seed), &mut seed, 10);
+            for w in [w2, w3, w5] {
+                assert!(
+                    w[0] < 1e-12 && w[1] < 1e-12 && w[2] < 1e-10 && w[3] < 1e-12,
+                    "{w:?}"
+                );
+            }
+        }
+    }
+
+    /// Only the shape is taken in closed form: anything it relies on, changed, keeps the
+    /// general algorithms (and the closed form would be wrong for each: the general
+    /// chain's accelerations differ).
     #[test]
     fn any_other_chain_is_refused() {
         let base = arm(0.5);
         assert!(YawPlanarChain::from_chain(&base).is_some());
-        let mut off_axis = base;
-        off_axis.links[2].com.z = 0.01;
-        let mut product = base;
-        product.links[3].inertia[(0, 2)] = 1e-4;
-        product.links[3].inertia[(2, 0)] = 1e-4;
-        let mut tilted = base;
-        tilted.joints[2].rotation = crate::rigid_body::axis_angle(&Vector3::x(), 0.1);
-        let mut sideways = base;
-        sideways.gravity = Vector3::new(0.5, 0.0, -9.8);
-        let mut shifted = base;
-        shifted.joints[1].origin.y = 0.02;
-        for (name, chain) in [
-            ("centre of mass off the axis", off_axis),
-            ("product of inertia", product),
-            ("tilted joint", tilted),
-            ("sideways gravity", sideways),
-            ("joint 1 off the yaw axis", shifted),
-        ] {
+        type Change = fn(&mut SerialChain<4>);
+        let variants: [(&str, Change); 12] = [
+            ("centre of mass off the plane", |c| c.links[2].com.z = 0.01),
+            ("centre of mass off the link's axis", |c| {
+                c.links[2].com.y = 0.01
+            }),
+            ("product of inertia with the pitch axis", |c| {
+                c.links[3].inertia[(0, 2)] = 1e-4;
+                c.links[3].inertia[(2, 0)] = 1e-4;
+            }),
+            ("product of inertia in the plane", |c| {
+                c.links[1].inertia[(0, 1)] = 1e-3;
+                c.links[1].inertia[(1, 0)] = 1e-3;
+            }),
+            ("tilted joint", |c| {
+                c.joints[2].rotation = axis_angle(&Vector3::x(), 0.1)
+            }),
+            ("joint 1 turned the other way", |c| {
+                c.joints[1].rotation = axis_angle(&Vector3::x(), -core::f64::consts::FRAC_PI_2)
+            }),
+            ("an axis along −z", |c| c.joints[3].axis = -Vector3::z()),
+            ("a joint off its parent's x axis", |c| {
+                c.joints[3].origin.z = 0.02
+            }),
+            ("sideways gravity", |c| {
+                c.gravity = Vector3::new(0.5, 0.0, -9.8)
+            }),
+            ("gravity upwards", |c| {
+                c.gravity = Vector3::new(0.0, 0.0, 9.8)
+            }),
+            ("joint 1 off the yaw axis", |c| c.joints[1].origin.y = 0.02),
+            ("a NaN in a rotation", |c| {
+                c.joints[2].rotation[(0, 1)] = f64::NAN
+            }),
+        ];
+        let q = SVector::<f64, 4>::new(0.3, 0.5, -0.4, 0.7);
+        let fast = YawPlanarChain::from_chain(&base).unwrap();
+        let a = fast.forward_dynamics(&q, &q, &q).unwrap();
+        for (name, change) in variants {
+            let mut chain = base;
+            change(&mut chain);
             assert!(YawPlanarChain::from_chain(&chain).is_none(), "{name}");
-            // The general algorithms see a different arm (the refusal matters).
-            let q = SVector::<f64, 4>::new(0.3, 0.5, -0.4, 0.7);
-            let fast = YawPlanarChain::from_chain(&base).unwrap();
-            let (a, b) = (
-                fast.forward_dynamics(&q, &q, &q).unwrap(),
-                chain.forward_dynamics(&q, &q, &q).unwrap(),
-            );
-            assert!((a - b).amax() > 1e-6, "{name}: {a} {b}");
+            if let Some(b) = chain.forward_dynamics(&q, &q, &q) {
+                assert!((a - b).amax() > 1e-6, "{name}: {a} {b}");
+            }
         }
         // A chain of one joint has no plane.
         let one = SerialChain::<1> {
