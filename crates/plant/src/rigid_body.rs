@@ -442,46 +442,49 @@ pub fn christoffel<const N: usize>(
     c
 }
 
-/// `M⁻¹ b` for a symmetric positive definite `M` by its Cholesky factor `M = L Lᵀ`
-/// (lower triangle read), `None` if `M` is not positive definite. nalgebra's
-/// `Cholesky` computes the same factor with bookkeeping that, at a chain's size, costs
-/// more than the arithmetic.
-fn solve_spd<const N: usize>(
+/// `M⁻¹ b` for a symmetric positive definite `M` by its factor `M = L D Lᵀ` (`L` unit
+/// lower triangular, lower triangle read), `None` if `M` is not positive definite.
+/// One division per pivot and no square roots: at a chain's size a Cholesky factor's
+/// chain of square roots and divisions costs more than the rest of the solve, and
+/// nalgebra's `Cholesky` adds bookkeeping on top.
+pub(crate) fn solve_spd<const N: usize>(
     m: &SMatrix<f64, N, N>,
     b: &SVector<f64, N>,
 ) -> Option<SVector<f64, N>> {
     let mut l = [[0.0; N]; N];
+    let (mut d, mut d_inv) = ([0.0; N], [0.0; N]);
     for j in 0..N {
-        let mut d = m[(j, j)];
+        let mut dj = m[(j, j)];
         for k in 0..j {
-            d -= l[j][k] * l[j][k];
+            dj -= l[j][k] * l[j][k] * d[k];
         }
-        if d.is_nan() || d <= 0.0 {
+        if dj.is_nan() || dj <= 0.0 {
             return None;
         }
-        let ljj = libm::sqrt(d);
-        l[j][j] = ljj;
+        d[j] = dj;
+        d_inv[j] = 1.0 / dj;
         for i in j + 1..N {
             let mut v = m[(i, j)];
             for k in 0..j {
-                v -= l[i][k] * l[j][k];
+                v -= l[i][k] * l[j][k] * d[k];
             }
-            l[i][j] = v / ljj;
+            l[i][j] = v * d_inv[j];
         }
     }
-    // L y = b, then Lᵀ x = y.
+    // L y = b, then z = D⁻¹ y, then Lᵀ x = z.
     let mut x = *b;
     for i in 0..N {
         for k in 0..i {
             x[i] -= l[i][k] * x[k];
         }
-        x[i] /= l[i][i];
+    }
+    for i in 0..N {
+        x[i] *= d_inv[i];
     }
     for i in (0..N).rev() {
         for k in i + 1..N {
             x[i] -= l[k][i] * x[k];
         }
-        x[i] /= l[i][i];
     }
     Some(x)
 }

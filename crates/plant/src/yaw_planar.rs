@@ -36,7 +36,7 @@
 //! zeros; rotations to 1e-15 of their entries) and returns `None` for any other chain,
 //! which then keeps the general algorithms.
 
-use crate::rigid_body::SerialChain;
+use crate::rigid_body::{solve_spd, SerialChain};
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 /// A yaw joint carrying a planar chain of `N − 1` pitch joints (see the module docs).
@@ -285,50 +285,9 @@ impl<const N: usize> YawPlanarChain<N> {
         tau: &SVector<f64, N>,
     ) -> Option<SVector<f64, N>> {
         let (mass_matrix, bias) = self.terms(q, qd);
-        let b = tau - bias;
-        // M is block diagonal: the yaw alone, then the planar block by LDLᵀ (one
-        // division per pivot and no square roots: a general Cholesky's chain of
-        // square roots and divisions cost more than the rest of this function).
-        let m00 = mass_matrix[(0, 0)];
-        if m00.is_nan() || m00 <= 0.0 {
-            return None;
-        }
-        let mut l = [[0.0; N]; N];
-        let (mut d, mut d_inv) = ([0.0; N], [0.0; N]);
-        for j in 1..N {
-            let mut dj = mass_matrix[(j, j)];
-            for k in 1..j {
-                dj -= l[j][k] * l[j][k] * d[k];
-            }
-            if dj.is_nan() || dj <= 0.0 {
-                return None;
-            }
-            d[j] = dj;
-            d_inv[j] = 1.0 / dj;
-            for i in j + 1..N {
-                let mut v = mass_matrix[(i, j)];
-                for k in 1..j {
-                    v -= l[i][k] * l[j][k] * d[k];
-                }
-                l[i][j] = v * d_inv[j];
-            }
-        }
-        let mut x = b;
-        x[0] = b[0] / m00;
-        for i in 1..N {
-            for k in 1..i {
-                x[i] -= l[i][k] * x[k];
-            }
-        }
-        for i in 1..N {
-            x[i] *= d_inv[i];
-        }
-        for i in (1..N).rev() {
-            for k in i + 1..N {
-                x[i] -= l[k][i] * x[k];
-            }
-        }
-        Some(x)
+        // M is block diagonal (M₀ⱼ = 0), which the factor keeps: its yaw row and column
+        // stay zero.
+        solve_spd(&mass_matrix, &(tau - bias))
     }
 }
 
