@@ -453,14 +453,16 @@ impl McapLog {
     pub fn finish(mut self) -> Result<PathBuf, LogError> {
         let r = self.writer()?.finish();
         self.check(r)?;
-        // Flush the file buffer and close it before the rename.
+        // Flush the file buffer and close it before the rename. No fsync: the rename
+        // keeps a run that stops midway from replacing a finished log, and a log lost
+        // to a power cut is its scenario run again (an fsync cost the 300 s run 35 ms
+        // of its second).
         if let Some(w) = self.writer.take() {
             let inner = std::mem::ManuallyDrop::into_inner(w).into_inner();
-            let file = inner.into_inner().map_err(|e| LogError::Io {
+            inner.into_inner().map_err(|e| LogError::Io {
                 path: self.path.clone(),
                 source: e.into_error(),
             })?;
-            file.sync_all().ok();
         }
         if let Some(temp) = self.temp.take() {
             std::fs::rename(&temp, &self.path).map_err(|source| LogError::Io {

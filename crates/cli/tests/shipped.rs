@@ -398,8 +398,9 @@ theta_out = {:?}
     std::fs::remove_dir_all(dir).unwrap();
 }
 
-/// One transform of a `/tf` message: child frame, translation, rotation `[x, y, z, w]`.
-type Transform = (String, [f64; 3], [f64; 4]);
+/// One transform of a `/tf` message: parent and child frames, translation, rotation
+/// `[x, y, z, w]`.
+type Transform = (String, String, [f64; 3], [f64; 4]);
 
 /// The `/tf` messages of a log, decoded here from their CDR bytes (little-endian,
 /// every primitive aligned to its size from the end of the 4-byte header).
@@ -449,11 +450,11 @@ fn frames_of(log: &std::path::Path) -> Vec<Vec<Transform>> {
                     u64::from(sec) * 1_000_000_000 + u64::from(nanosec),
                     m.log_time
                 );
-                let _parent = c.string();
+                let parent = c.string();
                 let child = c.string();
                 let t = [c.f64(), c.f64(), c.f64()];
                 let r = [c.f64(), c.f64(), c.f64(), c.f64()];
-                (child, t, r)
+                (parent, child, t, r)
             })
             .collect();
         assert_eq!(4 + c.1, m.data.len(), "nothing after the last transform");
@@ -472,7 +473,8 @@ fn the_3d_frames_are_the_plants_forward_kinematics() {
         live: None,
         keep_ticks: true,
     };
-    // King Louie: every link's pose each tick equals the chain's forward kinematics.
+    // King Louie: each link in its parent (link 1 in the world); composed from the
+    // world down, the frames are the chain's forward kinematics each tick.
     let out = run(
         &load("king_louie/steps_nominal_0lb.toml", &["duration_s=12.0"]),
         &options,
@@ -485,13 +487,25 @@ fn the_3d_frames_are_the_plants_forward_kinematics() {
         let q = SVector::<f64, 4>::from_fn(|i, _| out.memory.row(STATE, k)[4 + i]);
         let poses = arm.chain().poses(&q);
         assert_eq!(frames[k].len(), 5);
+        let (mut origin, mut rotation) = (Vector3::zeros(), UnitQuaternion::identity());
         for i in 0..4 {
-            let (child, t, r) = &frames[k][i];
-            assert_eq!(child, &format!("link{}", i + 1));
-            assert!((Vector3::from(*t) - poses.origin[i]).norm() < 1e-12);
+            let (parent, child, t, r) = &frames[k][i];
+            let want_parent = if i == 0 {
+                "world".to_string()
+            } else {
+                format!("link{i}")
+            };
+            assert_eq!((parent, child), (&want_parent, &format!("link{}", i + 1)));
             let rq = UnitQuaternion::from_quaternion(Quaternion::new(r[3], r[0], r[1], r[2]));
-            assert!((rq.to_rotation_matrix().matrix() - poses.rotation[i]).norm() < 1e-9);
+            origin += rotation * Vector3::from(*t);
+            rotation *= rq;
+            assert!((origin - poses.origin[i]).norm() < 1e-12);
+            assert!((rotation.to_rotation_matrix().matrix() - poses.rotation[i]).norm() < 1e-9);
         }
+        let (parent, child, t, _) = &frames[k][4];
+        assert_eq!((parent.as_str(), child.as_str()), ("link4", "gripper"));
+        let tip = origin + rotation * Vector3::from(*t);
+        assert!((tip - arm.end_effector_position(&q)).norm() < 1e-12);
     }
     // The CARR: the footplate frame carries the moving points to the lengths the
     // inverse kinematics gives (paper B Eq 1–4).
@@ -504,7 +518,7 @@ fn the_3d_frames_are_the_plants_forward_kinematics() {
     let g = softctl_plant::carr::CarrGeometry::default();
     for k in [10, 77] {
         let row = out.memory.row(STATE, k);
-        let (_, t, r) = &frames[k][0];
+        let (_, _, t, r) = &frames[k][0];
         let rq = UnitQuaternion::from_quaternion(Quaternion::new(r[3], r[0], r[1], r[2]));
         let lengths = g.lengths(&nalgebra::Vector2::new(row[0], row[1]));
         for i in 0..4 {

@@ -451,24 +451,11 @@ pub(crate) fn solve_spd<const N: usize>(
     m: &SMatrix<f64, N, N>,
     b: &SVector<f64, N>,
 ) -> Option<SVector<f64, N>> {
-    solve_spd_decoupled(m, b, 0)
-}
-
-/// [`solve_spd`] for an `M` whose first `decoupled` rows and columns are zero off the
-/// diagonal (a yaw joint that no other joint's acceleration moves): those unknowns are
-/// `b_i / M_ii`, and the factor of the rest skips their zero columns. The same numbers
-/// as [`solve_spd`] to the bit (the skipped products are exact zeros).
-pub(crate) fn solve_spd_decoupled<const N: usize>(
-    m: &SMatrix<f64, N, N>,
-    b: &SVector<f64, N>,
-    decoupled: usize,
-) -> Option<SVector<f64, N>> {
-    let first = decoupled.min(N);
     let mut l = [[0.0; N]; N];
     let (mut d, mut d_inv) = ([0.0; N], [0.0; N]);
     for j in 0..N {
         let mut dj = m[(j, j)];
-        for k in first..j {
+        for k in 0..j {
             dj -= l[j][k] * l[j][k] * d[k];
         }
         if dj.is_nan() || dj <= 0.0 {
@@ -476,12 +463,9 @@ pub(crate) fn solve_spd_decoupled<const N: usize>(
         }
         d[j] = dj;
         d_inv[j] = 1.0 / dj;
-        if j < first {
-            continue;
-        }
         for i in j + 1..N {
             let mut v = m[(i, j)];
-            for k in first..j {
+            for k in 0..j {
                 v -= l[i][k] * l[j][k] * d[k];
             }
             l[i][j] = v * d_inv[j];
@@ -489,15 +473,15 @@ pub(crate) fn solve_spd_decoupled<const N: usize>(
     }
     // L y = b, then z = D⁻¹ y, then Lᵀ x = z.
     let mut x = *b;
-    for i in first..N {
-        for k in first..i {
+    for i in 0..N {
+        for k in 0..i {
             x[i] -= l[i][k] * x[k];
         }
     }
     for i in 0..N {
         x[i] *= d_inv[i];
     }
-    for i in (first..N).rev() {
+    for i in (0..N).rev() {
         for k in i + 1..N {
             x[i] -= l[k][i] * x[k];
         }
@@ -536,39 +520,6 @@ mod tests {
         assert!(solve_spd(&indefinite, &SVector::<f64, 2>::new(1.0, 0.0)).is_none());
         let nan = SMatrix::<f64, 2, 2>::new(f64::NAN, 0.0, 0.0, 1.0);
         assert!(solve_spd(&nan, &SVector::<f64, 2>::new(1.0, 0.0)).is_none());
-    }
-
-    /// With a decoupled first joint (zeros off the diagonal in its row and column), the
-    /// solve that skips it is the full solve to the bit, and a non-positive pivot on
-    /// either side of the split is refused.
-    #[test]
-    fn a_decoupled_joint_is_skipped_to_the_bit() {
-        let mut seed = 7u64;
-        let mut next = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
-        for _ in 0..200 {
-            let g = SMatrix::<f64, 4, 4>::from_fn(|_, _| next());
-            let mut m = g * g.transpose() + SMatrix::<f64, 4, 4>::identity() * 0.05;
-            for k in 1..4 {
-                m[(0, k)] = 0.0;
-                m[(k, 0)] = 0.0;
-            }
-            let b = SVector::<f64, 4>::from_fn(|_, _| next());
-            let (full, skipped) = (solve_spd(&m, &b).unwrap(), solve_spd_decoupled(&m, &b, 1));
-            assert_eq!(full, skipped.unwrap());
-            assert!((m * full - b).amax() <= 1e-12);
-        }
-        let mut m = SMatrix::<f64, 3, 3>::identity();
-        m[(0, 0)] = -1.0;
-        assert!(solve_spd_decoupled(&m, &SVector::<f64, 3>::zeros(), 1).is_none());
-        m[(0, 0)] = 1.0;
-        m[(1, 2)] = 2.0;
-        m[(2, 1)] = 2.0;
-        assert!(solve_spd_decoupled(&m, &SVector::<f64, 3>::zeros(), 1).is_none());
     }
 
     /// The rotation about z without its zero products is the general product to the

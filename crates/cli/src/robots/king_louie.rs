@@ -489,24 +489,42 @@ pub fn run(
         true_inertia: f64::NAN,
     };
     let arm = KingLouie::default();
+    // The tf tree of the URDF's joints, as ROS's robot_state_publisher gives it: each
+    // link in its parent (link 1 in the world) at the joint's fixed origin, turned by
+    // the joint's fixed rotation and then about its axis by q_i, and the gripper (where
+    // a payload hangs) in link 4. A link's fixed part is one quaternion computed here.
+    let chain = *arm.chain();
+    let fixed: [nalgebra::UnitQuaternion<f64>; JOINTS] = core::array::from_fn(|i| {
+        nalgebra::UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(
+            chain.joints[i].rotation,
+        ))
+    });
+    let gripper = arm.params().end_effector;
     let frames: crate::engine::FrameFn = Box::new(move |state: &[f64]| {
-        // Each link's pose in the world from the arm's forward kinematics, and the
-        // gripper (where a payload hangs) in link 4.
         const LINK: [&str; JOINTS] = ["link1", "link2", "link3", "link4"];
-        let q = SVector::<f64, JOINTS>::from_fn(|i, _| state[JOINTS + i]);
-        let poses = arm.chain().poses(&q);
         let mut frames: Vec<crate::engine::Frame> = (0..JOINTS)
-            .map(|i| crate::engine::Frame {
-                parent: "world",
-                child: LINK[i],
-                translation: poses.origin[i].into(),
-                rotation: crate::engine::quaternion(&poses.rotation[i]),
+            .map(|i| {
+                let joint = &chain.joints[i];
+                let (s, c) = (0.5 * state[JOINTS + i]).sin_cos();
+                let turn = nalgebra::Quaternion::new(
+                    c,
+                    s * joint.axis.x,
+                    s * joint.axis.y,
+                    s * joint.axis.z,
+                );
+                let r = fixed[i].quaternion() * turn;
+                crate::engine::Frame {
+                    parent: if i == 0 { "world" } else { LINK[i - 1] },
+                    child: LINK[i],
+                    translation: joint.origin.into(),
+                    rotation: [r.i, r.j, r.k, r.w],
+                }
             })
             .collect();
         frames.push(crate::engine::Frame {
             parent: "link4",
             child: "gripper",
-            translation: arm.params().end_effector.into(),
+            translation: gripper.into(),
             rotation: [0.0, 0.0, 0.0, 1.0],
         });
         frames
