@@ -15,6 +15,7 @@ pub mod figures;
 pub mod identification;
 pub mod live;
 pub mod log;
+pub mod mcap_writer;
 pub mod metrics;
 pub mod plot;
 pub mod reproduce;

@@ -150,10 +150,8 @@ fn float64_values(data: &[u8], n: usize) -> Option<impl Iterator<Item = f64> + '
     })
 }
 
-/// The mcap writer, which must not be dropped once a write has failed: its `Drop`
-/// finishes the file and panics on the writer a failed chunk left behind. A failed
-/// writer is leaked instead (a few kilobytes, once, on an error path).
-type Writer = std::mem::ManuallyDrop<mcap::Writer<BufWriter<File>>>;
+/// The MCAP writer ([`crate::mcap_writer`]) on the buffered file.
+type Writer = crate::mcap_writer::Writer<BufWriter<File>>;
 
 /// An MCAP file being written.
 ///
@@ -187,10 +185,12 @@ pub trait Tap: Send {
 }
 
 impl Drop for McapLog {
+    /// A log dropped unfinished (a run that failed) is still closed with its summary,
+    /// under its temporary name, unless a write had failed.
     fn drop(&mut self) {
-        if let Some(w) = self.writer.take() {
+        if let Some(mut w) = self.writer.take() {
             if !self.failed {
-                drop(std::mem::ManuallyDrop::into_inner(w));
+                let _ = w.finish();
             }
         }
     }
@@ -216,26 +216,12 @@ impl McapLog {
             path.with_file_name(name)
         });
         let file = File::create(temp.as_ref().unwrap_or(&path)).map_err(io)?;
-        let writer = mcap::WriteOptions::new()
-            .profile("")
-            // zstd at level 1: a fifth of the JSON's size, at a fraction of the default
-            // level's time (the log is written while the run goes). On the run's own
-            // thread: zstd's worker pool costs more than it saves on one-second chunks
-            // (the 300 s pick-and-place: 1.98 s wall single-threaded, 2.20 s with it)
-            // and would take a core from the other runs.
-            .compression(Some(mcap::Compression::Zstd))
-            .compression_level(1)
-            .compression_threads(0)
-            .library(format!("softctl {}", env!("CARGO_PKG_VERSION")))
-            .create(BufWriter::new(file))
-            .map_err(|source| LogError::Mcap {
-                path: path.clone(),
-                source,
-            })?;
+        let library = format!("softctl {}", env!("CARGO_PKG_VERSION"));
+        let writer = Writer::new(BufWriter::new(file), "", &library).map_err(io)?;
         Ok(McapLog {
             path,
             temp,
-            writer: Some(std::mem::ManuallyDrop::new(writer)),
+            writer: Some(writer),
             failed: false,
             channels: Vec::new(),
             buffer: Vec::new(),
@@ -256,7 +242,7 @@ impl McapLog {
     }
 
     /// The writer, unless a write failed before.
-    fn writer(&mut self) -> Result<&mut mcap::Writer<BufWriter<File>>, LogError> {
+    fn writer(&mut self) -> Result<&mut Writer, LogError> {
         match (self.failed, self.writer.as_mut()) {
             (false, Some(w)) => Ok(w),
             _ => Err(LogError::Io {
@@ -267,18 +253,14 @@ impl McapLog {
     }
 
     /// Marks the log failed on an error, so it is never written or finished again.
-    fn check<T>(&mut self, r: Result<T, mcap::McapError>) -> Result<T, LogError> {
-        r.map_err(|e| {
+    fn check<T>(&mut self, r: std::io::Result<T>) -> Result<T, LogError> {
+        r.map_err(|source| {
             self.failed = true;
-            self.mcap_err(e)
+            LogError::Io {
+                path: self.path.clone(),
+                source,
+            }
         })
-    }
-
-    fn mcap_err(&self, source: mcap::McapError) -> LogError {
-        LogError::Mcap {
-            path: self.path.clone(),
-            source,
-        }
     }
 
     /// Adds a topic whose messages hold the numbers `fields` (each documented by the
@@ -352,7 +334,7 @@ impl McapLog {
         }
         let r = self
             .writer()?
-            .add_channel(schema_id, topic, message_encoding, &BTreeMap::new());
+            .add_channel(schema_id, topic, message_encoding);
         let id = self.check(r)?;
         self.channels.push(ChannelInfo {
             id,
@@ -366,18 +348,14 @@ impl McapLog {
     /// Writes `data` on `channel` at simulated time `t` (s).
     fn write_message(&mut self, channel: Channel, t: f64, data: &[u8]) -> Result<(), LogError> {
         let info = &mut self.channels[channel.0];
-        let log_time = log_time_ns(t);
-        let header = mcap::records::MessageHeader {
-            channel_id: info.id,
-            sequence: info.sequence,
-            log_time,
-            publish_time: log_time,
-        };
+        let (id, sequence) = (info.id, info.sequence);
         info.sequence = info.sequence.wrapping_add(1);
         if let Some(tap) = self.tap.as_mut() {
             tap.message(channel.0, t, data);
         }
-        let r = self.writer()?.write_to_known_channel(&header, data);
+        let r = self
+            .writer()?
+            .write_message(id, sequence, log_time_ns(t), data);
         self.check(r)
     }
 
@@ -421,24 +399,13 @@ impl McapLog {
         name: &str,
         entries: &BTreeMap<String, String>,
     ) -> Result<(), LogError> {
-        let record = mcap::records::Metadata {
-            name: name.to_string(),
-            metadata: entries.clone(),
-        };
-        let r = self.writer()?.write_metadata(&record);
+        let r = self.writer()?.write_metadata(name, entries);
         self.check(r)
     }
 
     /// Attaches a file `name` of `media_type` (e.g. the scenario, the robot's URDF).
     pub fn attach(&mut self, name: &str, media_type: &str, data: &[u8]) -> Result<(), LogError> {
-        let attachment = mcap::Attachment {
-            log_time: 0,
-            create_time: 0,
-            name: name.to_string(),
-            media_type: media_type.to_string(),
-            data: std::borrow::Cow::Borrowed(data),
-        };
-        let r = self.writer()?.attach(&attachment);
+        let r = self.writer()?.attach(name, media_type, data);
         self.check(r)
     }
 
@@ -458,8 +425,7 @@ impl McapLog {
         // to a power cut is its scenario run again (an fsync cost the 300 s run 35 ms
         // of its second).
         if let Some(w) = self.writer.take() {
-            let inner = std::mem::ManuallyDrop::into_inner(w).into_inner();
-            inner.into_inner().map_err(|e| LogError::Io {
+            w.into_inner().into_inner().map_err(|e| LogError::Io {
                 path: self.path.clone(),
                 source: e.into_error(),
             })?;
