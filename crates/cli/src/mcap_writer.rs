@@ -12,7 +12,7 @@
 //! - the magic and the header (profile, library);
 //! - the data section: schemas and channels as they are added, metadata and
 //!   attachments where they are written (outside chunks), and chunks of messages
-//!   (zstd at level 1, the CRC of their uncompressed records), each followed by a
+//!   (zstd at a fast level, the CRC of their uncompressed records), each followed by a
 //!   message index per channel;
 //! - the data end with the CRC of every byte before it;
 //! - the summary: schemas, channels, statistics, chunk, attachment and metadata
@@ -29,9 +29,11 @@ pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 /// log closes one every simulated second, well under it).
 const CHUNK_LIMIT: usize = 4 << 20;
 
-/// zstd's level for chunks: level 1 gives a log about 40 % of its records' size at a
-/// fraction of the default level's time, and the log is written while the run goes.
-const ZSTD_LEVEL: i32 = 1;
+/// zstd's level for chunks, one of its fast levels: the log is written while the run
+/// goes. On the King Louie pick-and-place's first 220 s (log on) the whole run took
+/// 4.758 G instructions at level 1 (10.24 MB), 4.679 G at −1 (10.44 MB) and 4.566 G
+/// at −3 (10.83 MB): −3 buys 4 % of the run for 6 % more file.
+const ZSTD_LEVEL: i32 = -3;
 
 /// Record opcodes.
 mod op {
