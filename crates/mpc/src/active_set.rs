@@ -149,6 +149,8 @@ pub struct ActiveSet<const NZ: usize, const NM: usize> {
     /// column: an output's upper and lower soft bound, one prediction with the
     /// slack's sign apart. Testing the rows then forms that prediction once for both.
     twin: [bool; NM],
+    /// Some general row is all zeros (`mn` 0).
+    zero_rows: bool,
 }
 
 impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
@@ -161,7 +163,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         let floats = 2 * NZ * NZ + NM * NZ + 11 * NZ + 2 * NM + 1;
         let words = 2 * NZ + 4 * NM + 4;
         let settings = 32;
-        let flags = 2 * NZ + 2 * NM + 1;
+        let flags = 2 * NZ + 2 * NM + 2;
         let raw = floats * 8 + words * core::mem::size_of::<usize>() + settings + flags;
         raw.div_ceil(8) * 8
     };
@@ -199,6 +201,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             scratch_ids: [0; NZ],
             support: [[0; 4]; NM],
             twin: [false; NM],
+            zero_rows: false,
         }
     }
 
@@ -900,6 +903,7 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
                 }
             }
         }
+        self.zero_rows = self.mn[..m].contains(&0.0);
         // Twin rows (see `twin`): the row before, bit for bit, but in the last column.
         for g in 0..m {
             let [lo, _, _, hi] = self.support[g];
@@ -947,17 +951,21 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
         }
         self.hinv_solve(&mut zu);
         self.zu = zu;
-        // Non-short-circuit `&` and `|`: one branch-free pass over the bounds.
+        // One branch-free pass over the bounds: `hi − lo ≥ 0` is false for `lo > hi`,
+        // for a lower bound of +∞ or an upper bound of −∞ (∞ − ∞ is NaN) and for a NaN
+        // bound.
         let mut consistent = true;
-        // A lower bound of +∞ or an upper bound of −∞ cannot be met either.
         for i in 0..n {
-            let (lb, ub) = (qp.lb[i], qp.ub[i]);
-            consistent &= (lb <= ub) & (lb < f64::INFINITY) & (ub > f64::NEG_INFINITY);
+            consistent &= qp.ub[i] - qp.lb[i] >= 0.0;
         }
         for g in 0..m {
-            let (bl, bu) = (qp.bl[g], qp.bu[g]);
-            consistent &= (bl <= bu) & (bl < f64::INFINITY) & (bu > f64::NEG_INFINITY);
-            consistent &= (self.mn[g] != 0.0) | ((bl <= 0.0) & (bu >= 0.0));
+            consistent &= qp.bu[g] - qp.bl[g] >= 0.0;
+        }
+        // An all-zero row holds only if its bounds take in 0.
+        if self.zero_rows {
+            for g in 0..m {
+                consistent &= (self.mn[g] != 0.0) | ((qp.bl[g] <= 0.0) & (qp.bu[g] >= 0.0));
+            }
         }
         // Start from λ = 0 on the previous working set (or an empty one).
         if !self.settings.warm_start {
