@@ -262,8 +262,9 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     }
 
     /// `A_g x` over row `g`'s support without its last nonzero column (`hi − 1`), the
-    /// part a twin row shares (see `twin`). A non-empty row only.
-    #[inline]
+    /// part a twin row shares (see `twin`). A non-empty row only. Inlined: testing the
+    /// rows calls it once per row, and the call cost more than a short row's products.
+    #[inline(always)]
     fn a_head(&self, a: &[[f64; NZ]; NM], g: usize, x: &[f64; NZ]) -> f64 {
         let [lo, glo, ghi, hi] = self.support[g];
         let (a, last) = (&a[g], hi - 1);
@@ -951,16 +952,13 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
         }
         self.hinv_solve(&mut zu);
         self.zu = zu;
-        // One branch-free pass over the bounds: `hi − lo ≥ 0` is false for `lo > hi`,
-        // for a lower bound of +∞ or an upper bound of −∞ (∞ − ∞ is NaN) and for a NaN
-        // bound.
-        let mut consistent = true;
-        for i in 0..n {
-            consistent &= qp.ub[i] - qp.lb[i] >= 0.0;
-        }
-        for g in 0..m {
-            consistent &= qp.bu[g] - qp.bl[g] >= 0.0;
-        }
+        // `hi − lo ≥ 0` is false for `lo > hi`, for a lower bound of +∞ or an upper
+        // bound of −∞ (∞ − ∞ is NaN) and for a NaN bound. (A loop that stops at the
+        // first failure: a branch-free one unrolls into more code than a
+        // microcontroller's flash budget leaves.)
+        let simple = qp.lb[..n].iter().zip(&qp.ub[..n]);
+        let general = qp.bl[..m].iter().zip(&qp.bu[..m]);
+        let mut consistent = simple.chain(general).all(|(lo, hi)| hi - lo >= 0.0);
         // An all-zero row holds only if its bounds take in 0.
         if self.zero_rows {
             for g in 0..m {
