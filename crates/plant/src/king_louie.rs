@@ -349,19 +349,24 @@ impl KingLouie {
                 }
             })
         };
-        let kd = diag(&|j| j.damping);
-        let kp = diag(&|j| j.stiffness);
-        let gp = diag(&|j| j.gamma_plus());
-        let gm = diag(&|j| j.gamma_minus());
+        // The q̈ rows of Eq 4 (every split but the torque-level ones overwrites them,
+        // and only `Torque` reads them, for the coupling M_ij q̈_j).
+        let full_rows = matches!(split, CouplingSplit::Blocks | CouplingSplit::Torque);
         let mut a = SMatrix::<f64, STATES, STATES>::zeros();
-        a.fixed_view_mut::<JOINTS, JOINTS>(0, 0)
-            .copy_from(&(-minv * (c + kd)));
-        a.fixed_view_mut::<JOINTS, JOINTS>(0, n)
-            .copy_from(&(-minv * kp));
-        a.fixed_view_mut::<JOINTS, JOINTS>(0, 2 * n)
-            .copy_from(&(minv * gp));
-        a.fixed_view_mut::<JOINTS, JOINTS>(0, 3 * n)
-            .copy_from(&(-minv * gm));
+        if full_rows {
+            let kd = diag(&|j| j.damping);
+            let kp = diag(&|j| j.stiffness);
+            let gp = diag(&|j| j.gamma_plus());
+            let gm = diag(&|j| j.gamma_minus());
+            a.fixed_view_mut::<JOINTS, JOINTS>(0, 0)
+                .copy_from(&(-minv * (c + kd)));
+            a.fixed_view_mut::<JOINTS, JOINTS>(0, n)
+                .copy_from(&(-minv * kp));
+            a.fixed_view_mut::<JOINTS, JOINTS>(0, 2 * n)
+                .copy_from(&(minv * gp));
+            a.fixed_view_mut::<JOINTS, JOINTS>(0, 3 * n)
+                .copy_from(&(-minv * gm));
+        }
         let mut b = SMatrix::<f64, STATES, INPUTS>::zeros();
         for i in 0..n {
             let j = &self.params.joints[i];
@@ -372,14 +377,20 @@ impl KingLouie {
             b[(3 * n + i, n + i)] = j.beta_minus;
         }
         let mut d = SVector::<f64, STATES>::zeros();
-        d.fixed_rows_mut::<JOINTS>(0).copy_from(&(-minv * g));
+        if full_rows {
+            d.fixed_rows_mut::<JOINTS>(0).copy_from(&(-minv * g));
+        }
         let mut form = ContinuousAffine { a, b, d };
         if split == CouplingSplit::Blocks {
             return form;
         }
         // q̈ of the full model at x, for the inertial coupling M_ij q̈_j (the input's
         // effect enters through the pressures, which are states).
-        let qdd = (form.a * x + form.d).fixed_rows::<JOINTS>(0).into_owned();
+        let qdd = if split == CouplingSplit::Torque {
+            (form.a * x + form.d).fixed_rows::<JOINTS>(0).into_owned()
+        } else {
+            SVector::<f64, JOINTS>::zeros()
+        };
         let slope = if split == CouplingSplit::Linearised {
             self.gravity_slopes(x)
         } else {
