@@ -6,8 +6,8 @@
 //! zstd layers (seven writes a message); on the 300 s King Louie run that cost about
 //! 3 400 instructions a message, 9 % of the whole run. This writer lays out the same
 //! file the MCAP specification describes (<https://mcap.dev/spec>), as the mcap crate
-//! does, and the mcap crate reads it back (the tests), as do Foxglove and Python's
-//! `mcap`:
+//! does; the mcap crate reads it back (the tests here and every test that reads a log),
+//! and so does Python's `mcap` (`tests/python/test_log_schemas.py`):
 //!
 //! - the magic and the header (profile, library);
 //! - the data section: schemas and channels as they are added, metadata and
