@@ -20,7 +20,7 @@
 //! and one column per metric, in the order the first run that has it names them.
 
 use crate::plot::{Figure, Panel, Series};
-use crate::robots::{run_many, RunOptions};
+use crate::robots::RunOptions;
 use crate::scenario::{Override, ScenarioError, ScenarioFile};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -362,42 +362,35 @@ impl Sweep {
             .collect()
     }
 
+    /// Point `i` loaded on the base and checked (named `<base>-NNNN`): its scenario
+    /// error, or one naming the file for a controller that does not fit.
+    fn checked_point(&self, i: usize) -> Result<ScenarioFile, ScenarioError> {
+        let sets: Vec<Override> = self.points[i]
+            .overrides
+            .iter()
+            .map(|(k, v)| Override {
+                key: k.clone(),
+                value: v.clone(),
+            })
+            .collect();
+        let mut f = ScenarioFile::load(&self.base, &sets)?;
+        f.scenario.name = Some(format!("{}-{i:04}", f.name()));
+        crate::check(&f).map_err(|e| match e {
+            crate::RunError::Scenario(s) => s,
+            other => ScenarioError::Invalid {
+                file: f.file_name(),
+                line: None,
+                key: String::new(),
+                message: other.to_string(),
+            },
+        })?;
+        Ok(f)
+    }
+
     /// Runs every point (logs into `out_dir` if the sweep logs) and returns the table.
     pub fn run(&self, out_dir: Option<&Path>, jobs: Option<usize>) -> Result<Table, SweepError> {
         // The base must load on its own; a point's overrides may still break it.
         ScenarioFile::load(&self.base, &[])?;
-        let mut files = Vec::new();
-        let mut broken: Vec<Option<String>> = Vec::new();
-        for (i, p) in self.points.iter().enumerate() {
-            let sets: Vec<Override> = p
-                .overrides
-                .iter()
-                .map(|(k, v)| Override {
-                    key: k.clone(),
-                    value: v.clone(),
-                })
-                .collect();
-            match ScenarioFile::load(&self.base, &sets).and_then(|mut f| {
-                let name = format!("{}-{i:04}", f.name());
-                f.scenario.name = Some(name);
-                crate::check(&f).map_err(|e| match e {
-                    crate::RunError::Scenario(s) => s,
-                    other => ScenarioError::Invalid {
-                        file: f.file_name(),
-                        line: None,
-                        key: String::new(),
-                        message: other.to_string(),
-                    },
-                })?;
-                Ok(f)
-            }) {
-                Ok(f) => {
-                    files.push(f);
-                    broken.push(None);
-                }
-                Err(e) => broken.push(Some(e.to_string())),
-            }
-        }
         let options = RunOptions {
             out_dir: out_dir.map(Path::to_path_buf),
             no_log: !self.file.log,
@@ -406,30 +399,61 @@ impl Sweep {
         };
         let jobs = jobs
             .or(self.file.jobs)
-            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-        let mut results = run_many(&files, &options, jobs, &|_, _| {}).into_iter();
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+            .max(1);
+        // Each point is checked here, in order, and handed to the workers as soon as it
+        // passes: a check that needs a θ₀ run (MRAC/MPC from another scenario's final
+        // θ, run once per process) runs it while the workers run the points before it,
+        // instead of holding every point back until it is done.
+        let n = self.points.len();
+        let mut outcomes: Vec<Option<Result<crate::Metrics, String>>> = vec![None; n];
+        let (queue, work) = std::sync::mpsc::channel::<(usize, ScenarioFile)>();
+        let work = std::sync::Mutex::new(work);
+        let finished = std::sync::Mutex::new(Vec::new());
+        std::thread::scope(|scope| {
+            for _ in 0..jobs.min(n.max(1)) {
+                scope.spawn(|| loop {
+                    let next = work.lock().ok().and_then(|w| w.recv().ok());
+                    let Some((i, file)) = next else { break };
+                    let r = crate::robots::run_with_progress(&file, &options, 0, &mut |_| {})
+                        .map(|out| out.metrics)
+                        .map_err(|e| e.to_string());
+                    if let Ok(mut f) = finished.lock() {
+                        f.push((i, r));
+                    }
+                });
+            }
+            for (i, outcome) in outcomes.iter_mut().enumerate() {
+                match self.checked_point(i) {
+                    // A closed queue means every worker is gone; the point is reported.
+                    Ok(file) => {
+                        if queue.send((i, file)).is_err() {
+                            *outcome = Some(Err("the run did not finish".into()));
+                        }
+                    }
+                    Err(e) => *outcome = Some(Err(e.to_string())),
+                }
+            }
+            drop(queue);
+        });
+        for (i, r) in finished.into_inner().unwrap_or_default() {
+            outcomes[i] = Some(r);
+        }
+        let rows_metrics: Vec<Result<crate::Metrics, String>> = outcomes
+            .into_iter()
+            .map(|o| o.unwrap_or_else(|| Err("the run did not finish".into())))
+            .collect();
+        let mut metric_names: Vec<String> = Vec::new();
+        for out in rows_metrics.iter().flatten() {
+            for (k, _) in &out.0 {
+                if !metric_names.contains(k) {
+                    metric_names.push(k.clone());
+                }
+            }
+        }
         let mut columns: Vec<String> = vec!["point".into()];
         columns.extend(self.keys.iter().cloned());
         columns.push("status".into());
-        let mut metric_names: Vec<String> = Vec::new();
-        let mut rows_metrics = Vec::new();
-        for b in &broken {
-            let r = match b {
-                Some(e) => Err(e.clone()),
-                None => results
-                    .next()
-                    .unwrap_or_else(|| Err(crate::RunError::Runtime("missing".into())))
-                    .map_err(|e| e.to_string()),
-            };
-            if let Ok(out) = &r {
-                for (k, _) in &out.metrics.0 {
-                    if !metric_names.contains(k) {
-                        metric_names.push(k.clone());
-                    }
-                }
-            }
-            rows_metrics.push(r.map(|out| out.metrics));
-        }
         columns.extend(metric_names.iter().cloned());
         let number = |v: f64| {
             if v.is_nan() {
