@@ -19,11 +19,10 @@
 //!   indexes, then an offset per group and the footer with the summary's CRC, and the
 //!   magic again.
 
+use mcap::records::op;
+use mcap::MAGIC;
 use std::collections::BTreeMap;
 use std::io::{self, Write};
-
-/// The bytes that open and close an MCAP file (major version 0).
-pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 
 /// A chunk is closed when its records reach this size even if nobody flushes (the
 /// log closes one every simulated second, well under it).
@@ -34,25 +33,6 @@ const CHUNK_LIMIT: usize = 4 << 20;
 /// 4.758 G instructions at level 1 (10.24 MB), 4.679 G at −1 (10.44 MB) and 4.566 G
 /// at −3 (10.83 MB): −3 buys 4 % of the run for 6 % more file.
 const ZSTD_LEVEL: i32 = -3;
-
-/// Record opcodes.
-mod op {
-    pub const HEADER: u8 = 0x01;
-    pub const FOOTER: u8 = 0x02;
-    pub const SCHEMA: u8 = 0x03;
-    pub const CHANNEL: u8 = 0x04;
-    pub const MESSAGE: u8 = 0x05;
-    pub const CHUNK: u8 = 0x06;
-    pub const MESSAGE_INDEX: u8 = 0x07;
-    pub const CHUNK_INDEX: u8 = 0x08;
-    pub const ATTACHMENT: u8 = 0x09;
-    pub const ATTACHMENT_INDEX: u8 = 0x0A;
-    pub const STATISTICS: u8 = 0x0B;
-    pub const METADATA: u8 = 0x0C;
-    pub const METADATA_INDEX: u8 = 0x0D;
-    pub const SUMMARY_OFFSET: u8 = 0x0E;
-    pub const DATA_END: u8 = 0x0F;
-}
 
 /// Little-endian fields, as MCAP lays them out.
 trait Put {
@@ -186,12 +166,27 @@ impl<W: Write> Writer<W> {
         Ok(())
     }
 
+    /// Writes the bytes built in `scratch` (kept there until the next build clears it).
     fn emit_scratch(&mut self) -> io::Result<()> {
         let scratch = std::mem::take(&mut self.scratch);
         let r = self.emit(&scratch);
         self.scratch = scratch;
-        self.scratch.clear();
         r
+    }
+
+    /// Writes one record outside any chunk (the open one closed first) and returns its
+    /// offset and length; its bytes stay in `scratch`.
+    fn write_record(
+        &mut self,
+        opcode: u8,
+        content: impl FnOnce(&mut Vec<u8>),
+    ) -> io::Result<(u64, u64)> {
+        self.finish_chunk()?;
+        let offset = self.position;
+        self.scratch.clear();
+        self.scratch.record(opcode, content);
+        self.emit_scratch()?;
+        Ok((offset, self.scratch.len() as u64))
     }
 
     /// Adds a schema (ids from 1; 0 means none): written now, and in the summary.
@@ -201,16 +196,14 @@ impl<W: Write> Writer<W> {
             .checked_add(1)
             .ok_or_else(|| io::Error::other("more than 65535 schemas"))?;
         let id = self.schema_count;
-        self.finish_chunk()?;
-        self.scratch.record(op::SCHEMA, |o| {
+        self.write_record(op::SCHEMA, |o| {
             o.u16(id);
             o.string(name);
             o.string(encoding);
             o.u32(data.len() as u32);
             o.extend_from_slice(data);
-        });
+        })?;
         self.schemas.extend_from_slice(&self.scratch);
-        self.emit_scratch()?;
         Ok(id)
     }
 
@@ -226,17 +219,15 @@ impl<W: Write> Writer<W> {
         self.channel_count = id
             .checked_add(1)
             .ok_or_else(|| io::Error::other("more than 65535 channels"))?;
-        self.finish_chunk()?;
-        self.scratch.record(op::CHANNEL, |o| {
+        self.write_record(op::CHANNEL, |o| {
             o.u16(id);
             o.u16(schema_id);
             o.string(topic);
             o.string(message_encoding);
             o.string_map(&BTreeMap::new());
-        });
+        })?;
         self.channels.extend_from_slice(&self.scratch);
         self.chunk_messages.push(Vec::new());
-        self.emit_scratch()?;
         Ok(id)
     }
 
@@ -278,14 +269,10 @@ impl<W: Write> Writer<W> {
         name: &str,
         entries: &BTreeMap<String, String>,
     ) -> io::Result<()> {
-        self.finish_chunk()?;
-        let offset = self.position;
-        self.scratch.record(op::METADATA, |o| {
+        let (offset, length) = self.write_record(op::METADATA, |o| {
             o.string(name);
             o.string_map(entries);
-        });
-        let length = self.scratch.len() as u64;
-        self.emit_scratch()?;
+        })?;
         self.metadata_count += 1;
         self.metadata_indexes.record(op::METADATA_INDEX, |o| {
             o.u64(offset);
@@ -298,9 +285,7 @@ impl<W: Write> Writer<W> {
     /// Writes an attachment (outside any chunk, log and create time 0), indexed in the
     /// summary.
     pub fn attach(&mut self, name: &str, media_type: &str, data: &[u8]) -> io::Result<()> {
-        self.finish_chunk()?;
-        let offset = self.position;
-        self.scratch.record(op::ATTACHMENT, |o| {
+        let (offset, length) = self.write_record(op::ATTACHMENT, |o| {
             let start = o.len();
             o.u64(0);
             o.u64(0);
@@ -310,9 +295,7 @@ impl<W: Write> Writer<W> {
             o.extend_from_slice(data);
             let crc = crc32fast::hash(&o[start..]);
             o.u32(crc);
-        });
-        let length = self.scratch.len() as u64;
-        self.emit_scratch()?;
+        })?;
         self.attachment_count += 1;
         self.attachment_indexes.record(op::ATTACHMENT_INDEX, |o| {
             o.u64(offset);
@@ -345,6 +328,7 @@ impl<W: Write> Writer<W> {
         let chunk_start = self.position;
         let (uncompressed, compressed) = (self.chunk.len() as u64, self.compressed.len() as u64);
         // The chunk's fixed fields, then its records straight from the buffer.
+        self.scratch.clear();
         self.scratch.push(op::CHUNK);
         self.scratch.u64(8 + 8 + 8 + 4 + (4 + 4) + 8 + compressed);
         self.scratch.u64(start);
@@ -360,6 +344,7 @@ impl<W: Write> Writer<W> {
         r?;
         let chunk_length = self.position - chunk_start;
         let index_start = self.position;
+        self.scratch.clear();
         let mut offsets = BTreeMap::new();
         for (channel, messages) in self.chunk_messages.iter_mut().enumerate() {
             if messages.is_empty() {
@@ -408,6 +393,7 @@ impl<W: Write> Writer<W> {
         }
         self.finish_chunk()?;
         let data_crc = self.data_crc.clone().finalize();
+        self.scratch.clear();
         self.scratch.record(op::DATA_END, |o| o.u32(data_crc));
         self.emit_scratch()?;
         self.finished = true;

@@ -349,8 +349,8 @@ impl KingLouie {
                 }
             })
         };
-        // The q̈ rows of Eq 4 (every split but the torque-level ones overwrites them,
-        // and only `Torque` reads them, for the coupling M_ij q̈_j).
+        // The q̈ rows of Eq 4: `Blocks` keeps them and `Torque` reads them (for the
+        // coupling M_ij q̈_j); every other split overwrites them unread.
         let full_rows = matches!(split, CouplingSplit::Blocks | CouplingSplit::Torque);
         let mut a = SMatrix::<f64, STATES, STATES>::zeros();
         if full_rows {

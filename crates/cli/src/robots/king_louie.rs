@@ -505,14 +505,9 @@ pub fn run(
         let mut frames: Vec<crate::engine::Frame> = (0..JOINTS)
             .map(|i| {
                 let joint = &chain.joints[i];
-                let (s, c) = (0.5 * state[JOINTS + i]).sin_cos();
-                let turn = nalgebra::Quaternion::new(
-                    c,
-                    s * joint.axis.x,
-                    s * joint.axis.y,
-                    s * joint.axis.z,
-                );
-                let r = fixed[i].quaternion() * turn;
+                let axis = nalgebra::Unit::new_unchecked(joint.axis);
+                let r =
+                    fixed[i] * nalgebra::UnitQuaternion::from_axis_angle(&axis, state[JOINTS + i]);
                 crate::engine::Frame {
                     parent: if i == 0 { "world" } else { LINK[i - 1] },
                     child: LINK[i],
