@@ -15,9 +15,18 @@
 //! seed = 4
 //! ```
 //!
-//! The table has a column `point`, one per swept key (its value as TOML), `status`
-//! (`ok`, or the error of a point that failed: a bad override fails its own row only),
-//! and one column per metric, in the order the first run that has it names them.
+//! A sweep can instead be made of other sweeps, run as one: their points share the
+//! workers (one robot's short runs fill the tail of another's long ones) and one table.
+//!
+//! ```toml
+//! parts = ["envelope_grub.toml", "envelope_king_louie_nominal_mrac.toml"]   # relative to this file
+//! ```
+//!
+//! The table has a column `point`, `sweep` (a sweep of parts only: the part's file
+//! stem), one per swept key (its value as TOML; empty where a point's part does not
+//! sweep it), `status` (`ok`, or the error of a point that failed: a bad override fails
+//! its own row only), and one column per metric, in the order the first run that has it
+//! names them.
 
 use crate::plot::{Figure, Panel, Series};
 use crate::robots::RunOptions;
@@ -30,7 +39,14 @@ use std::path::{Path, PathBuf};
 #[serde(deny_unknown_fields)]
 pub struct SweepFile {
     /// The base scenario: a file (relative to the sweep file) or a shipped name.
-    pub base: String,
+    /// Required unless the sweep is made of `parts`.
+    #[serde(default)]
+    pub base: Option<String>,
+    /// Other sweep files (relative to this one) whose points this sweep runs, in order,
+    /// each on its own base: in place of `base`, a grid and points. A part's own `jobs`,
+    /// `log` and `[plot]` are not used (this file's are), and a part cannot have parts.
+    #[serde(default)]
+    pub parts: Vec<String>,
     /// Parallel runs (default: the cores).
     #[serde(default)]
     pub jobs: Option<usize>,
@@ -63,9 +79,13 @@ pub struct PlotSpec {
     pub y: Vec<String>,
 }
 
-/// One point: its overrides.
+/// One point: its base scenario and its overrides.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Point {
+    /// The base scenario's path as given to the loader (a file, or a shipped name).
+    pub base: PathBuf,
+    /// The part of a sweep of parts the point comes from (its file stem).
+    pub part: Option<String>,
     /// `(key, value)` pairs applied to the base.
     pub overrides: Vec<(String, toml::Value)>,
 }
@@ -118,8 +138,13 @@ impl Table {
         let status = self.columns.iter().position(|c| c == "status")?;
         let rows: Vec<&Vec<String>> = self.rows.iter().filter(|r| r[status] == "ok").collect();
         let key_col = |k: &str| self.columns.iter().position(|c| c == k);
-        let numeric =
-            |k: &str| key_col(k).is_some_and(|c| rows.iter().all(|r| r[c].parse::<f64>().is_ok()));
+        // Numeric: every row that has the key (a part may not sweep it) holds a number.
+        let numeric = |k: &str| {
+            key_col(k).is_some_and(|c| {
+                let mut cells = rows.iter().map(|r| &r[c]).filter(|v| !v.is_empty());
+                cells.clone().next().is_some() && cells.all(|v| v.parse::<f64>().is_ok())
+            })
+        };
         let x = match &spec.x {
             Some(x) => x.clone(),
             None => keys.iter().find(|k| *k != "seed" && numeric(k))?.clone(),
@@ -153,7 +178,13 @@ impl Table {
             .filter_map(|k| key_col(k))
             .collect();
         let label = |r: &Vec<String>| {
-            let parts: Vec<&str> = groups.iter().map(|&g| r[g].as_str()).collect();
+            // A key the row's part does not sweep is left out of its label; a whole
+            // table (e.g. a `controller`) is named by its `kind`.
+            let parts: Vec<String> = groups
+                .iter()
+                .map(|&g| table_kind(&r[g]).unwrap_or_else(|| r[g].clone()))
+                .filter(|c| !c.is_empty())
+                .collect();
             if parts.is_empty() {
                 "all".to_string()
             } else {
@@ -174,10 +205,14 @@ impl Table {
                 let series = labels
                     .iter()
                     .enumerate()
-                    .map(|(i, l)| {
-                        // Mean over the rows (seeds) at each x.
+                    .filter_map(|(i, l)| {
+                        // Mean over the rows (seeds) at each x; a line whose rows lack
+                        // the metric (another part's robot) is not drawn in its panel.
                         let mut points: Vec<(f64, f64, usize)> = Vec::new();
-                        for r in rows.iter().filter(|r| label(r) == *l) {
+                        for r in rows
+                            .iter()
+                            .filter(|r| label(r) == *l && !r[mc].is_empty() && !r[xc].is_empty())
+                        {
                             let xv: f64 = r[xc].parse().unwrap_or(f64::NAN);
                             let yv: f64 = r[mc].parse().unwrap_or(f64::NAN);
                             match points.iter_mut().find(|p| p.0 == xv) {
@@ -189,14 +224,16 @@ impl Table {
                             }
                         }
                         points.sort_by(|a, b| a.0.total_cmp(&b.0));
-                        Series::new(
-                            l,
-                            i + 1,
-                            points.iter().map(|p| (p.0, p.1 / p.2 as f64)).collect(),
-                        )
+                        (!points.is_empty()).then(|| {
+                            Series::new(
+                                l,
+                                i + 1,
+                                points.iter().map(|p| (p.0, p.1 / p.2 as f64)).collect(),
+                            )
+                        })
                     })
-                    .collect();
-                Some(Panel {
+                    .collect::<Vec<_>>();
+                (!series.is_empty()).then(|| Panel {
                     title: format!("{m} against {x}"),
                     x_label: x.clone(),
                     y_label: m.clone(),
@@ -209,6 +246,18 @@ impl Table {
             columns: panels.len().min(2),
             panels,
         })
+    }
+}
+
+/// The `kind` of a cell holding an inline table (`{ kind = "mrac-mpc", … }`).
+fn table_kind(cell: &str) -> Option<String> {
+    if !cell.starts_with('{') {
+        return None;
+    }
+    let value: toml::Table = toml::from_str(&format!("v = {cell}")).ok()?;
+    match value.get("v")?.get("kind")? {
+        toml::Value::String(kind) => Some(kind.clone()),
+        _ => None,
     }
 }
 
@@ -241,9 +290,8 @@ pub enum SweepError {
 pub struct Sweep {
     /// The sweep file's settings.
     pub file: SweepFile,
-    /// The base scenario's path as given to the loader.
-    pub base: PathBuf,
-    /// The swept keys, in the order of the grid, then the points' new keys.
+    /// The swept keys, in the order of the grid, then the points' new keys (a sweep
+    /// of parts: `sweep`, then each part's keys not named before).
     pub keys: Vec<String>,
     /// Every point.
     pub points: Vec<Point>,
@@ -275,8 +323,19 @@ impl Sweep {
                 None => e.message().trim().to_string(),
             })
         })?;
+        if !file.parts.is_empty() {
+            if file.base.is_some() || !file.grid.is_empty() || !file.points.is_empty() {
+                return Err(invalid(
+                    "parts: a sweep of parts has no base, grid or points of its own".into(),
+                ));
+            }
+            return Self::of_parts(file, name, dir);
+        }
+        let Some(base) = &file.base else {
+            return Err(invalid("base: missing (or give parts)".into()));
+        };
         let base = {
-            let p = PathBuf::from(&file.base);
+            let p = PathBuf::from(base);
             let local = dir.join(&p);
             if p.is_relative() && local.exists() {
                 local
@@ -287,6 +346,8 @@ impl Sweep {
         let mut keys: Vec<String> = file.grid.keys().cloned().collect();
         // The grid: every combination, the first key slowest.
         let mut points = vec![Point {
+            base: base.clone(),
+            part: None,
             overrides: Vec::new(),
         }];
         for (key, values) in &file.grid {
@@ -304,7 +365,10 @@ impl Sweep {
                     values.iter().map(move |v| {
                         let mut o = p.overrides.clone();
                         o.push((key.clone(), v.clone()));
-                        Point { overrides: o }
+                        Point {
+                            overrides: o,
+                            ..p.clone()
+                        }
                     })
                 })
                 .collect();
@@ -319,18 +383,56 @@ impl Sweep {
                 }
             }
             points.push(Point {
+                base: base.clone(),
+                part: None,
                 overrides: table.iter().map(|(k, v)| (k.clone(), v.clone())).collect(),
             });
         }
         if points.is_empty() {
             return Err(invalid("no points: give a [grid] or [[points]]".into()));
         }
-        Ok(Sweep {
-            file,
-            base,
-            keys,
-            points,
-        })
+        Ok(Sweep { file, keys, points })
+    }
+
+    /// A sweep of `file.parts`: each part loaded (relative to `dir`) and its points
+    /// taken in order, tagged with the part's file stem.
+    fn of_parts(file: SweepFile, name: &str, dir: &Path) -> Result<Self, SweepError> {
+        let mut keys = vec!["sweep".to_string()];
+        let mut points = Vec::new();
+        for part in &file.parts {
+            let path = dir.join(part);
+            let sweep = Self::load(&path)?;
+            if !sweep.file.parts.is_empty() {
+                return Err(SweepError::Invalid {
+                    file: name.to_string(),
+                    message: format!("parts: {part} has parts of its own"),
+                });
+            }
+            let stem = path
+                .file_stem()
+                .map_or_else(|| part.clone(), |s| s.to_string_lossy().into_owned());
+            for k in sweep.keys {
+                if !keys.contains(&k) {
+                    keys.push(k);
+                }
+            }
+            points.extend(sweep.points.into_iter().map(|p| Point {
+                part: Some(stem.clone()),
+                ..p
+            }));
+        }
+        Ok(Sweep { file, keys, points })
+    }
+
+    /// The distinct base scenarios of the points, in their first point's order.
+    pub fn bases(&self) -> Vec<&Path> {
+        let mut bases: Vec<&Path> = Vec::new();
+        for p in &self.points {
+            if !bases.contains(&p.base.as_path()) {
+                bases.push(&p.base);
+            }
+        }
+        bases
     }
 
     /// The table cells of point `i`'s swept keys (a value as TOML, a string bare; empty
@@ -340,6 +442,9 @@ impl Sweep {
         self.keys
             .iter()
             .map(|k| {
+                if let (Some(part), "sweep") = (&p.part, k.as_str()) {
+                    return part.clone();
+                }
                 p.overrides
                     .iter()
                     .find(|(pk, _)| pk == k)
@@ -373,7 +478,7 @@ impl Sweep {
                 value: v.clone(),
             })
             .collect();
-        let mut f = ScenarioFile::load(&self.base, &sets)?;
+        let mut f = ScenarioFile::load(&self.points[i].base, &sets)?;
         f.scenario.name = Some(format!("{}-{i:04}", f.name()));
         crate::check(&f).map_err(|e| match e {
             crate::RunError::Scenario(s) => s,
@@ -389,8 +494,10 @@ impl Sweep {
 
     /// Runs every point (logs into `out_dir` if the sweep logs) and returns the table.
     pub fn run(&self, out_dir: Option<&Path>, jobs: Option<usize>) -> Result<Table, SweepError> {
-        // The base must load on its own; a point's overrides may still break it.
-        ScenarioFile::load(&self.base, &[])?;
+        // Each base must load on its own; a point's overrides may still break it.
+        for base in self.bases() {
+            ScenarioFile::load(base, &[])?;
+        }
         let options = RunOptions {
             out_dir: out_dir.map(Path::to_path_buf),
             no_log: !self.file.log,
@@ -542,6 +649,32 @@ mod tests {
         // Seeds 1 and 2 at 1 lb average to 0.3; the failed row is left out.
         assert_eq!(s[0].points, vec![(0.0, 0.1), (1.0, (0.2 + 0.4) / 2.0)]);
         assert_eq!(s[1].points, vec![(0.0, 0.5)]);
+        // A sweep of parts: a row without the metric (another robot's) draws no line,
+        // an empty key is left out of the label and a table is named by its kind.
+        let mut parts = table.clone();
+        parts.columns.insert(1, "sweep".into());
+        parts.columns.push("link2.goal_error_rad".into());
+        for r in &mut parts.rows {
+            r.insert(1, "grub".into());
+            r.push(String::new());
+        }
+        parts.rows.push(vec![
+            "5".into(),
+            "arm".into(),
+            "1.0".into(),
+            "{ kind = \"paper-nominal\" }".into(),
+            "1".into(),
+            "ok".into(),
+            String::new(),
+            "0.7".into(),
+        ]);
+        let keys = ["sweep", "plant.payload_lb", "controller.kind", "seed"].map(String::from);
+        let f = parts.figure(&keys, &PlotSpec::default(), "t").unwrap();
+        assert_eq!(f.panels.len(), 2);
+        let labels = |p: &Panel| p.series.iter().map(|s| s.label.clone()).collect::<Vec<_>>();
+        assert_eq!(labels(&f.panels[0]), ["grub, mpc", "grub, mrac-mpc"]);
+        assert_eq!(labels(&f.panels[1]), ["arm, paper-nominal"]);
+        assert_eq!(f.panels[1].series[0].points, vec![(1.0, 0.7)]);
         // No numeric key but the seed: no plot.
         let keys = ["controller.kind", "seed"].map(String::from);
         assert!(table.figure(&keys, &PlotSpec::default(), "t").is_none());
@@ -606,5 +739,63 @@ base = "grub/default"
             "{csv}"
         );
         assert_eq!(csv.lines().count(), 3);
+    }
+
+    #[test]
+    fn a_sweep_of_parts_runs_each_on_its_base_in_one_table() {
+        let dir = std::env::temp_dir().join(format!("softctl-parts-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let write = |name: &str, text: &str| std::fs::write(dir.join(name), text).unwrap();
+        write(
+            "a.toml",
+            "base = \"grub/default\"\nduration_s = 0\n[grid]\nduration_s = [1.0, 2.0]\n",
+        );
+        write(
+            "b.toml",
+            "base = \"grub/default\"\n[grid]\n\"plant.payload_lb\" = [1.0]\nseed = [3]\n",
+        );
+        write("both.toml", "parts = [\"a.toml\", \"b.toml\"]\n");
+        write("nested.toml", "parts = [\"both.toml\"]\n");
+        write(
+            "mixed.toml",
+            "base = \"grub/default\"\nparts = [\"a.toml\"]\n",
+        );
+        // `a.toml` has an unknown key: the error names the part's file and line.
+        let e = Sweep::load(&dir.join("both.toml")).unwrap_err().to_string();
+        assert!(e.contains("a.toml") && e.contains("line 2"), "{e}");
+        write(
+            "a.toml",
+            "base = \"grub/default\"\n[grid]\nduration_s = [1.0, 2.0]\n",
+        );
+        let s = Sweep::load(&dir.join("both.toml")).unwrap();
+        assert_eq!(s.keys, ["sweep", "duration_s", "plant.payload_lb", "seed"]);
+        assert_eq!(s.points.len(), 3);
+        assert_eq!(s.cells(0), ["a", "1.0", "", ""]);
+        assert_eq!(s.cells(2), ["b", "", "1.0", "3"]);
+        assert_eq!(s.bases(), [Path::new("grub/default")]);
+        let t = s.run(None, Some(2)).unwrap();
+        assert_eq!(
+            &t.columns[..6],
+            [
+                "point",
+                "sweep",
+                "duration_s",
+                "plant.payload_lb",
+                "seed",
+                "status"
+            ]
+        );
+        assert!(t.rows.iter().all(|r| r[5] == "ok"), "{:?}", t.rows);
+        // The same points as each part run alone, row for row.
+        let alone = Sweep::load(&dir.join("b.toml"))
+            .unwrap()
+            .run(None, Some(1))
+            .unwrap();
+        assert_eq!(t.rows[2][6..], alone.rows[0][4..]);
+        for bad in ["nested.toml", "mixed.toml"] {
+            let e = Sweep::load(&dir.join(bad)).unwrap_err().to_string();
+            assert!(e.contains(bad) && e.contains("parts"), "{e}");
+        }
+        std::fs::remove_dir_all(&dir).ok();
     }
 }

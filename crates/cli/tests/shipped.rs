@@ -348,7 +348,9 @@ fn the_shipped_sweeps_parse_and_name_shipped_bases() {
         if path.extension().is_some_and(|e| e == "toml") {
             let sweep = softctl_cli::sweep::Sweep::load(&path).unwrap();
             assert!(sweep.points.len() >= 2, "{}", path.display());
-            ScenarioFile::load(&sweep.base, &[]).unwrap();
+            for base in sweep.bases() {
+                ScenarioFile::load(base, &[]).unwrap();
+            }
             n += 1;
         }
     }

@@ -955,14 +955,15 @@ impl Pid {
     }
 }
 
-/// A point of [`sweep_points`]: its table cells and its `key=value` overrides.
-type PointTexts = (Vec<String>, Vec<String>);
+/// A point of [`sweep_points`]: its table cells, its base and its `key=value`
+/// overrides.
+type PointTexts = (Vec<String>, String, Vec<String>);
 
-/// A sweep's points for running elsewhere: `(base, keys, points)`, the base as the
-/// sweep names it (a shipped name, or a path resolved against the sweep file), and per
-/// point `(cells, overrides)`: its swept keys' table cells and its `key=value` texts.
+/// A sweep's points for running elsewhere: `(keys, points)`, per point `(cells, base,
+/// overrides)`: its swept keys' table cells, its base as the sweep names it (a shipped
+/// name, or a path resolved against the sweep file) and its `key=value` texts.
 #[pyfunction]
-fn sweep_points(sweep: &str) -> PyResult<(String, Vec<String>, Vec<PointTexts>)> {
+fn sweep_points(sweep: &str) -> PyResult<(Vec<String>, Vec<PointTexts>)> {
     use softctl_cli::sweep::Sweep;
     let parsed = if sweep.contains('\n') || sweep.contains('=') {
         Sweep::parse(sweep, "<sweep>", std::path::Path::new(""))
@@ -971,13 +972,15 @@ fn sweep_points(sweep: &str) -> PyResult<(String, Vec<String>, Vec<PointTexts>)>
     }
     .map_err(|e| input_err(format!("sweep: {e}")))?;
     let points = (0..parsed.points.len())
-        .map(|i| (parsed.cells(i), parsed.override_texts(i)))
+        .map(|i| {
+            (
+                parsed.cells(i),
+                parsed.points[i].base.display().to_string(),
+                parsed.override_texts(i),
+            )
+        })
         .collect();
-    Ok((
-        parsed.base.display().to_string(),
-        parsed.keys.clone(),
-        points,
-    ))
+    Ok((parsed.keys.clone(), points))
 }
 
 /// The shipped scenarios as `[(name, summary)]`.

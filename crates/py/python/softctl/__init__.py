@@ -193,18 +193,18 @@ def _sweep_ray(text, address):
         import ray
     except ImportError as e:
         raise ImportError("executor=\"ray\" needs Ray: pip install softctl[ray]") from e
-    base, keys, points = sweep_points(text)
+    keys, points = sweep_points(text)
     if not ray.is_initialized():
         ray.init(address=address, include_dashboard=False, log_to_driver=False)
     task = ray.remote(_ray_point)
-    results = ray.get([task.remote(base, overrides) for _, overrides in points])
+    results = ray.get([task.remote(base, overrides) for _, base, overrides in points])
     names = []
     for status, metrics in results:
         for name, _ in metrics or []:
             if name not in names:
                 names.append(name)
     rows = []
-    for i, ((cells, _), (status, metrics)) in enumerate(zip(points, results)):
+    for i, ((cells, _, _), (status, metrics)) in enumerate(zip(points, results)):
         values = dict(metrics or [])
         row = [str(i), *cells, status]
         for name in names:
