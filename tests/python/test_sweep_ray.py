@@ -48,6 +48,31 @@ base = "grub/table1_nominal"
     assert np.isnan(np.asarray(t["goal_error_rad"])[1])
 
 
+def test_a_sweep_of_parts_runs_each_point_on_its_own_base_on_ray_too(local_ray, tmp_path):
+    (tmp_path / "grub.toml").write_text(
+        'base = "grub/table1_nominal"\n[grid]\n"plant.payload_lb" = [0.5, 2.0]\n'
+    )
+    (tmp_path / "carr.toml").write_text(
+        'base = "carr/x_axis_mpc_single"\n[grid]\nduration_s = [2.0]\n'
+    )
+    (tmp_path / "both.toml").write_text('parts = ["grub.toml", "carr.toml"]\n')
+    path = str(tmp_path / "both.toml")
+    local = softctl.sweep(path, jobs=2)
+    remote = softctl.sweep(path, executor="ray")
+    assert list(local["sweep"]) == ["grub", "grub", "carr"]
+    assert list(local["status"]) == ["ok"] * 3
+    assert list(local.keys()) == list(remote.keys())
+    for name in local.keys():
+        a, b = np.asarray(local[name]), np.asarray(remote[name])
+        if a.dtype.kind == "f":
+            np.testing.assert_array_equal(a, b, err_msg=name)
+        else:
+            assert list(a) == list(b), name
+    # Each robot's metrics on its own rows only.
+    goal = np.asarray(local["goal_error_rad"])
+    assert np.isfinite(goal[:2]).all() and np.isnan(goal[2])
+
+
 def test_an_unknown_executor_is_a_value_error():
     with pytest.raises(ValueError, match="executor"):
         softctl.sweep(SWEEP, executor="dask")
