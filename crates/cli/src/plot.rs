@@ -187,7 +187,7 @@ impl Figure {
         let mut e = png::Encoder::new(&mut out, w as u32, h as u32);
         e.set_color(png::ColorType::Rgb);
         e.set_depth(png::BitDepth::Eight);
-        e.set_compression(png::Compression::High);
+        e.set_compression(png::Compression::Balanced);
         let mut writer = e.write_header().map_err(draw_error)?;
         writer.write_image_data(&rgb).map_err(draw_error)?;
         writer.finish().map_err(draw_error)?;
