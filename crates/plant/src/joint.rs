@@ -109,7 +109,7 @@ impl AntagonisticJoint {
         let friction = if self.friction == 0.0 {
             0.0
         } else {
-            self.friction * libm::tanh(qd / FRICTION_SMOOTHING)
+            self.friction * crate::tanh::tanh(qd / FRICTION_SMOOTHING)
         };
         -self.stiffness * q - self.damping * qd - friction
     }

@@ -33,6 +33,7 @@ pub mod noise;
 pub mod pam_linear;
 pub mod rigid_body;
 pub mod rk4;
+pub mod tanh;
 pub mod units;
 pub mod urdf;
 pub mod yaw_planar;
