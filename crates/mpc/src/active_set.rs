@@ -95,8 +95,10 @@ pub struct ActiveSet<const NZ: usize, const NM: usize> {
     /// all of `(s·H)⁻¹`, mirrored into the lower triangle; `Lc` is not needed again
     /// before the next setup.
     lc: [[f64; NZ]; NZ],
-    /// Diagonal of `Lc`.
-    ld: [f64; NZ],
+    /// Reciprocals of the diagonal of `Lc`: the triangular solves multiply by them,
+    /// so a division (several times a multiplication's latency) is not on each
+    /// solve's chain of dependent entries.
+    ld_inv: [f64; NZ],
     /// Norms of the simple rows of the least-distance problem, `‖e_iᵀ R⁻¹‖ =
     /// √(s·H)⁻¹_ii` (`UNBUILT`: column `i` of `(s·H)⁻¹` not built since the setup).
     rn: [f64; NZ],
@@ -176,7 +178,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             m: 0,
             obj_scale: 1.0,
             lc: [[0.0; NZ]; NZ],
-            ld: [0.0; NZ],
+            ld_inv: [0.0; NZ],
             rn: [0.0; NZ],
             pg: [[0.0; NZ]; NM],
             mn: [0.0; NM],
@@ -287,8 +289,8 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
                 x[i] = dot(&self.lc[i][..n], &t[..n]);
             }
         } else {
-            lc_solve(&self.lc, &self.ld, &mut x[..n]);
-            lct_solve(&self.lc, &self.ld, &mut x[..n]);
+            lc_solve(&self.lc, &self.ld_inv, &mut x[..n]);
+            lct_solve(&self.lc, &self.ld_inv, &mut x[..n]);
         }
     }
 
@@ -297,13 +299,13 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     fn build_hinv_column(&mut self, i: usize) {
         let n = self.n;
         let mut y = [0.0; NZ];
-        y[i] = 1.0 / self.ld[i];
+        y[i] = self.ld_inv[i];
         let mut ss = y[i] * y[i];
         for j in i + 1..n {
-            y[j] = -dot(&self.lc[j][i..j], &y[i..j]) / self.ld[j];
+            y[j] = -dot(&self.lc[j][i..j], &y[i..j]) * self.ld_inv[j];
             ss += y[j] * y[j];
         }
-        lct_solve(&self.lc, &self.ld, &mut y[..n]);
+        lct_solve(&self.lc, &self.ld_inv, &mut y[..n]);
         for j in 0..i {
             self.lc[j][i] = y[j];
         }
@@ -354,10 +356,10 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             p[lo..hi].copy_from_slice(&a[lo..hi]);
             for j in lo..n {
                 let (head, tail) = p.split_at_mut(j);
-                tail[0] = (tail[0] - dot(&self.lc[j][lo..j], &head[lo..j])) / self.ld[j];
+                tail[0] = (tail[0] - dot(&self.lc[j][lo..j], &head[lo..j])) * self.ld_inv[j];
             }
             let nrm = libm::sqrt(dot(&p[lo..n], &p[lo..n]));
-            lct_solve(&self.lc, &self.ld, &mut p[..n]);
+            lct_solve(&self.lc, &self.ld_inv, &mut p[..n]);
             nrm
         };
         let inv = if nrm > 0.0 { 1.0 / nrm } else { 0.0 };
@@ -815,7 +817,8 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
             return Err(MpcError::NotPositiveDefinite);
         }
         self.obj_scale = 1.0 / hmax;
-        // Cholesky H·s = Lc Lcᵀ: strictly lower part in `lc`, diagonal in `ld`.
+        // Cholesky H·s = Lc Lcᵀ: strictly lower part in `lc`, the diagonal's
+        // reciprocals in `ld_inv`.
         let s = self.obj_scale;
         for j in 0..n {
             let d = qp.h[j][j] * s - dot(&self.lc[j][..j], &self.lc[j][..j]);
@@ -824,7 +827,7 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
             }
             let djj = libm::sqrt(d);
             let inv = 1.0 / djj;
-            self.ld[j] = djj;
+            self.ld_inv[j] = inv;
             for i in j + 1..n {
                 let x =
                     0.5 * (qp.h[i][j] + qp.h[j][i]) * s - dot(&self.lc[i][..j], &self.lc[j][..j]);
@@ -844,7 +847,7 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
             for t in 0..j {
                 acc += libm::fabs(self.lc[j][t]) * y[t];
             }
-            y[j] = acc / self.ld[j];
+            y[j] = acc * self.ld_inv[j];
             yy += y[j] * y[j];
         }
         // General rows are built lazily (see [`ActiveSet::build_row`]): here only the
@@ -1090,22 +1093,23 @@ fn back_substitute<const NZ: usize>(l: &[[f64; NZ]; NZ], x: &mut [f64]) {
 }
 
 /// Solves `Lc x = b` in place (`Lc`: strictly lower part of the leading `x.len()`
-/// rows of `rs`, diagonal `ld`), row by row with one dot product each.
+/// rows of `rs`, the diagonal's reciprocals `ld_inv`), row by row with one dot
+/// product each.
 #[inline]
-fn lc_solve<const NZ: usize>(rs: &[[f64; NZ]; NZ], ld: &[f64; NZ], x: &mut [f64]) {
+fn lc_solve<const NZ: usize>(rs: &[[f64; NZ]; NZ], ld_inv: &[f64; NZ], x: &mut [f64]) {
     for j in 0..x.len() {
         let (head, tail) = x.split_at_mut(j);
-        tail[0] = (tail[0] - dot(&rs[j][..j], head)) / ld[j];
+        tail[0] = (tail[0] - dot(&rs[j][..j], head)) * ld_inv[j];
     }
 }
 
 /// Solves `Lcᵀ x = b` in place, column by column: each solved entry is subtracted
 /// from the ones above it with one contiguous axpy over a row of `Lc`.
 #[inline]
-fn lct_solve<const NZ: usize>(rs: &[[f64; NZ]; NZ], ld: &[f64; NZ], x: &mut [f64]) {
+fn lct_solve<const NZ: usize>(rs: &[[f64; NZ]; NZ], ld_inv: &[f64; NZ], x: &mut [f64]) {
     for j in (0..x.len()).rev() {
         let (head, tail) = x.split_at_mut(j);
-        tail[0] /= ld[j];
+        tail[0] *= ld_inv[j];
         axpy(-tail[0], &rs[j][..j], head);
     }
 }
