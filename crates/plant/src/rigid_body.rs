@@ -451,11 +451,25 @@ pub(crate) fn solve_spd<const N: usize>(
     m: &SMatrix<f64, N, N>,
     b: &SVector<f64, N>,
 ) -> Option<SVector<f64, N>> {
+    solve_spd_decoupled::<N, 0>(m, b)
+}
+
+/// [`solve_spd`] for an `M` whose first `S` rows and columns are zero off the diagonal
+/// (a yaw joint whose inertia nothing else shares): those entries are solved alone and
+/// the factor of the rest starts at row `S`, so the chain of pivots is `S` divisions
+/// shorter. The same operations as [`solve_spd`] on such an `M` less its products with
+/// zeros, so the same numbers (but for the sign of a zero). `S` is a constant so that
+/// the loops keep their fixed bounds (and are unrolled).
+pub(crate) fn solve_spd_decoupled<const N: usize, const S: usize>(
+    m: &SMatrix<f64, N, N>,
+    b: &SVector<f64, N>,
+) -> Option<SVector<f64, N>> {
     let mut l = [[0.0; N]; N];
     let (mut d, mut d_inv) = ([0.0; N], [0.0; N]);
     for j in 0..N {
+        let first = if j < S { j } else { S };
         let mut dj = m[(j, j)];
-        for k in 0..j {
+        for k in first..j {
             dj -= l[j][k] * l[j][k] * d[k];
         }
         if dj.is_nan() || dj <= 0.0 {
@@ -463,9 +477,12 @@ pub(crate) fn solve_spd<const N: usize>(
         }
         d[j] = dj;
         d_inv[j] = 1.0 / dj;
+        if j < S {
+            continue;
+        }
         for i in j + 1..N {
             let mut v = m[(i, j)];
-            for k in 0..j {
+            for k in S..j {
                 v -= l[i][k] * l[j][k] * d[k];
             }
             l[i][j] = v * d_inv[j];
@@ -473,15 +490,15 @@ pub(crate) fn solve_spd<const N: usize>(
     }
     // L y = b, then z = D⁻¹ y, then Lᵀ x = z.
     let mut x = *b;
-    for i in 0..N {
-        for k in 0..i {
+    for i in S..N {
+        for k in S..i {
             x[i] -= l[i][k] * x[k];
         }
     }
     for i in 0..N {
         x[i] *= d_inv[i];
     }
-    for i in (0..N).rev() {
+    for i in (S..N).rev() {
         for k in i + 1..N {
             x[i] -= l[k][i] * x[k];
         }

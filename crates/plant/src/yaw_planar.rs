@@ -36,7 +36,7 @@
 //! zeros; rotations to 1e-15 of their entries) and returns `None` for any other chain,
 //! which then keeps the general algorithms.
 
-use crate::rigid_body::{solve_spd, SerialChain};
+use crate::rigid_body::{solve_spd_decoupled, SerialChain};
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3};
 
 /// A yaw joint carrying a planar chain of `N − 1` pitch joints (see the module docs).
@@ -285,9 +285,8 @@ impl<const N: usize> YawPlanarChain<N> {
         tau: &SVector<f64, N>,
     ) -> Option<SVector<f64, N>> {
         let (mass_matrix, bias) = self.terms(q, qd);
-        // M is block diagonal (M₀ⱼ = 0), which the factor keeps: its yaw row and column
-        // stay zero.
-        solve_spd(&mass_matrix, &(tau - bias))
+        // M is block diagonal (M₀ⱼ = 0): the yaw is solved alone.
+        solve_spd_decoupled::<N, 1>(&mass_matrix, &(tau - bias))
     }
 }
 
