@@ -348,22 +348,21 @@ impl<
             ab[d] = a * ab[d - 1];
         }
         // The rows c_p = C Aᵖ, σ_p = Σ_{i ≤ p} c_i and the Markov parameters first, so
-        // that the sums below do not wait on the chain of products with A.
+        // that the sums below do not wait on the chain of products with A (the Markov
+        // parameters' products fill the chain's latency).
         let mut rows = [SMatrix::<f64, NY, NX>::zeros(); N];
         let mut sigmas = [SMatrix::<f64, NY, NX>::zeros(); N];
         let (mut c, mut sigma) = (self.c, SMatrix::<f64, NY, NX>::zeros());
+        let mut sum = SMatrix::<f64, NY, NU>::zeros();
         for p in (0..N).take(nh) {
             rows[p] = c;
             sigma += c;
             sigmas[p] = sigma;
-            c = mul(&c, &a);
-        }
-        let mut sum = SMatrix::<f64, NY, NU>::zeros();
-        for p in (0..N).take(nh) {
-            let g = mul(&rows[p], &b);
+            let g = mul(&c, &b);
             sum += g;
             self.markov[p] = g;
             self.markov_sum[p] = sum;
+            c = mul(&c, &a);
         }
         // The held move's column reaches the output at steps p + N_u ≤ N, the last
         // with the terminal weight: V = Σ c_pᵀ Q_p S_p, its diagonal block
