@@ -138,6 +138,9 @@ pub struct KingLouie {
     /// truth's forward dynamics and the arm terms then take about a tenth of the
     /// general algorithms' floating-point operations.
     closed_form: Option<YawPlanarChain<JOINTS>>,
+    /// Each joint's chamber torque constants `(K_γ⁺, K_γ⁻)`, N·m/Pa: `params`' per-psi
+    /// values converted once, where the derivative would divide by the psi eight times.
+    gains: [(f64, f64); JOINTS],
 }
 
 impl Default for KingLouie {
@@ -202,6 +205,12 @@ impl KingLouie {
             payload: 0.0,
             loaded: params.chain,
             closed_form: YawPlanarChain::from_chain(&params.chain),
+            gains: core::array::from_fn(|i| {
+                (
+                    params.joints[i].gamma_plus(),
+                    params.joints[i].gamma_minus(),
+                )
+            }),
         }
     }
 
@@ -264,8 +273,10 @@ impl KingLouie {
         let [qd, q, pp, pm] = split_state(x);
         let stops = self.stop_torques(&q, &qd);
         SVector::from_fn(|i, _| {
-            let j = &self.params.joints[i];
-            j.chamber_torque(pp[i], pm[i]) + j.passive_torque(q[i], qd[i]) + stops[i]
+            // `chamber_torque` with the constants converted once.
+            let (gp, gm) = self.gains[i];
+            let chambers = gp * pp[i] - gm * pm[i];
+            chambers + self.params.joints[i].passive_torque(q[i], qd[i]) + stops[i]
         })
     }
 
