@@ -20,9 +20,8 @@ def local_ray():
     ray.shutdown()
 
 
-def test_ray_and_local_sweeps_give_the_same_table_row_for_row(local_ray):
-    local = softctl.sweep(SWEEP, jobs=2)
-    remote = softctl.sweep(SWEEP, executor="ray")
+def assert_same_table(local, remote):
+    """The same columns in the same order, and every cell the same (NaN where NaN)."""
     assert list(local.keys()) == list(remote.keys())
     for name in local.keys():
         a, b = np.asarray(local[name]), np.asarray(remote[name])
@@ -30,6 +29,12 @@ def test_ray_and_local_sweeps_give_the_same_table_row_for_row(local_ray):
             np.testing.assert_array_equal(a, b, err_msg=name)
         else:
             assert list(a) == list(b), name
+
+
+def test_ray_and_local_sweeps_give_the_same_table_row_for_row(local_ray):
+    local = softctl.sweep(SWEEP, jobs=2)
+    remote = softctl.sweep(SWEEP, executor="ray")
+    assert_same_table(local, remote)
     assert len(np.asarray(remote["point"])) == 26
 
 
@@ -61,13 +66,7 @@ def test_a_sweep_of_parts_runs_each_point_on_its_own_base_on_ray_too(local_ray, 
     remote = softctl.sweep(path, executor="ray")
     assert list(local["sweep"]) == ["grub", "grub", "carr"]
     assert list(local["status"]) == ["ok"] * 3
-    assert list(local.keys()) == list(remote.keys())
-    for name in local.keys():
-        a, b = np.asarray(local[name]), np.asarray(remote[name])
-        if a.dtype.kind == "f":
-            np.testing.assert_array_equal(a, b, err_msg=name)
-        else:
-            assert list(a) == list(b), name
+    assert_same_table(local, remote)
     # Each robot's metrics on its own rows only.
     goal = np.asarray(local["goal_error_rad"])
     assert np.isfinite(goal[:2]).all() and np.isnan(goal[2])
