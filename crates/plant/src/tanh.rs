@@ -37,7 +37,7 @@ const Q: [f64; 3] = [
 /// The hyperbolic tangent of `x` (odd; NaN for NaN).
 #[inline]
 pub fn tanh(x: f64) -> f64 {
-    let f = libm::fabs(x);
+    let f = x.abs();
     let r = if f < RATIONAL_BELOW {
         let g = f * f;
         let p = (P[2] * g + P[1]) * g + P[0];
@@ -51,7 +51,7 @@ pub fn tanh(x: f64) -> f64 {
     } else {
         1.0
     };
-    libm::copysign(r, x)
+    r.copysign(x)
 }
 
 #[cfg(test)]
