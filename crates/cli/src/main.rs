@@ -87,8 +87,10 @@ enum Command {
         #[arg(long, value_name = "OUT.png")]
         plot: Option<PathBuf>,
     },
-    /// Runs a sweep: a base scenario over a grid or list of overrides, every point in
-    /// parallel; writes one row of metrics per point to `DIR/<sweep>.csv`.
+    /// Runs a sweep: a base scenario over a grid or list of overrides (or several such
+    /// sweeps as its parts), every point in parallel with a progress bar on a terminal;
+    /// writes one row of metrics per point to `DIR/<sweep>.csv` and a summary plot to
+    /// `DIR/<sweep>.png`.
     Sweep {
         /// The sweep file (see `sweeps/README.md`).
         file: PathBuf,
@@ -441,9 +443,13 @@ fn real_main(command: Command) -> Result<(), Failure> {
             let table_path = dir.join(format!("{stem}.csv"));
             prepare_log(&table_path)?;
             let start = Instant::now();
+            let bar = ProgressBar::new(std::io::stderr().is_terminal());
             let table = sweep
-                .run(Some(&dir), jobs)
+                .run_with_progress(Some(&dir), jobs, &|done, total| {
+                    bar.show(done, total, done as f64 / total.max(1) as f64, "points")
+                })
                 .map_err(|e| Failure(2, e.to_string()))?;
+            bar.finish(table.rows.len(), "points");
             std::fs::write(&table_path, table.csv())
                 .map_err(|e| Failure(1, format!("{}: {e}", table_path.display())))?;
             let spec = sweep.file.plot.clone().unwrap_or_default();
@@ -535,22 +541,33 @@ fn prepare_log(path: &std::path::Path) -> Result<(), Failure> {
     Ok(())
 }
 
-/// Runs every scenario on `jobs` threads (`softctl_cli::run_many`); on a terminal,
-/// runs longer than a second show one progress line.
-fn run_all(
-    scenarios: &[ScenarioFile],
-    options: &RunOptions,
-    jobs: usize,
-    show_progress: bool,
-) -> Vec<Result<RunOutput, RunError>> {
-    let start = Instant::now();
-    let last_print = Mutex::new(Instant::now());
-    let n = scenarios.len();
-    let print = |done: usize, fraction: f64, force: bool| {
-        if !show_progress || start.elapsed() < Duration::from_secs(1) {
+/// One progress line on stderr for work longer than a second: `[###   ]  42.0 %
+/// 3/7 runs done`, redrawn at most every 200 ms (off when not on a terminal).
+struct ProgressBar {
+    on: bool,
+    start: Instant,
+    last_print: Mutex<Instant>,
+}
+
+impl ProgressBar {
+    fn new(on: bool) -> Self {
+        ProgressBar {
+            on,
+            start: Instant::now(),
+            last_print: Mutex::new(Instant::now()),
+        }
+    }
+
+    /// `done` of `total` `what` finished, `fraction` of the work.
+    fn show(&self, done: usize, total: usize, fraction: f64, what: &str) {
+        self.print(done, total, fraction, what, false);
+    }
+
+    fn print(&self, done: usize, total: usize, fraction: f64, what: &str, force: bool) {
+        if !self.on || self.start.elapsed() < Duration::from_secs(1) {
             return;
         }
-        let Ok(mut last) = last_print.lock() else {
+        let Ok(mut last) = self.last_print.lock() else {
             return;
         };
         if !force && last.elapsed() < Duration::from_millis(200) {
@@ -561,17 +578,36 @@ fn run_all(
         let bar_len = 30;
         let filled = (fraction * bar_len as f64).round().min(bar_len as f64) as usize;
         eprint!(
-            "\r[{}{}] {pct:5.1} %  {done}/{n} runs done ",
+            "\r[{}{}] {pct:5.1} %  {done}/{total} {what} done ",
             "#".repeat(filled),
             " ".repeat(bar_len - filled),
         );
         let _ = std::io::stderr().flush();
-    };
-    let results = softctl_cli::run_many(scenarios, options, jobs, &|done, f| print(done, f, false));
-    if show_progress && start.elapsed() >= Duration::from_secs(1) {
-        print(n, 1.0, true);
-        eprintln!();
     }
+
+    /// The full bar and a newline, if a line was shown.
+    fn finish(&self, total: usize, what: &str) {
+        if self.on && self.start.elapsed() >= Duration::from_secs(1) {
+            self.print(total, total, 1.0, what, true);
+            eprintln!();
+        }
+    }
+}
+
+/// Runs every scenario on `jobs` threads (`softctl_cli::run_many`); on a terminal,
+/// runs longer than a second show one progress line.
+fn run_all(
+    scenarios: &[ScenarioFile],
+    options: &RunOptions,
+    jobs: usize,
+    show_progress: bool,
+) -> Vec<Result<RunOutput, RunError>> {
+    let n = scenarios.len();
+    let bar = ProgressBar::new(show_progress);
+    let results = softctl_cli::run_many(scenarios, options, jobs, &|done, f| {
+        bar.show(done, n, f, "runs")
+    });
+    bar.finish(n, "runs");
     results
 }
 

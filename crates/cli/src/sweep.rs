@@ -33,6 +33,7 @@ use crate::robots::RunOptions;
 use crate::scenario::{Override, ScenarioError, ScenarioFile};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
 
 /// A sweep file.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -494,6 +495,17 @@ impl Sweep {
 
     /// Runs every point (logs into `out_dir` if the sweep logs) and returns the table.
     pub fn run(&self, out_dir: Option<&Path>, jobs: Option<usize>) -> Result<Table, SweepError> {
+        self.run_with_progress(out_dir, jobs, &|_, _| {})
+    }
+
+    /// [`Self::run`], calling `progress(done, total)` as each point finishes (or fails
+    /// its check), from whichever thread finished it.
+    pub fn run_with_progress(
+        &self,
+        out_dir: Option<&Path>,
+        jobs: Option<usize>,
+        progress: &(dyn Fn(usize, usize) + Sync),
+    ) -> Result<Table, SweepError> {
         // Each base must load on its own; a point's overrides may still break it.
         for base in self.bases() {
             ScenarioFile::load(base, &[])?;
@@ -517,6 +529,8 @@ impl Sweep {
         let (queue, work) = std::sync::mpsc::channel::<(usize, ScenarioFile)>();
         let work = std::sync::Mutex::new(work);
         let finished = std::sync::Mutex::new(Vec::new());
+        let done = std::sync::atomic::AtomicUsize::new(0);
+        let count = || progress(done.fetch_add(1, Ordering::Relaxed) + 1, n);
         std::thread::scope(|scope| {
             for _ in 0..jobs.min(n.max(1)) {
                 scope.spawn(|| loop {
@@ -528,6 +542,7 @@ impl Sweep {
                     if let Ok(mut f) = finished.lock() {
                         f.push((i, r));
                     }
+                    count();
                 });
             }
             for (i, outcome) in outcomes.iter_mut().enumerate() {
@@ -538,7 +553,10 @@ impl Sweep {
                             *outcome = Some(Err("the run did not finish".into()));
                         }
                     }
-                    Err(e) => *outcome = Some(Err(e.to_string())),
+                    Err(e) => {
+                        *outcome = Some(Err(e.to_string()));
+                        count();
+                    }
                 }
             }
             drop(queue);
@@ -722,7 +740,16 @@ base = "grub/default"
             Path::new(""),
         )
         .unwrap();
-        let t = s.run(None, Some(2)).unwrap();
+        let calls = std::sync::Mutex::new(Vec::new());
+        let t = s
+            .run_with_progress(None, Some(2), &|done, total| {
+                calls.lock().unwrap().push((done, total))
+            })
+            .unwrap();
+        // Every point reported once, the failed one too, counting up to the total.
+        let mut calls = calls.into_inner().unwrap();
+        calls.sort();
+        assert_eq!(calls, [(1, 2), (2, 2)]);
         assert_eq!(t.rows.len(), 2);
         let status = t.columns.iter().position(|c| c == "status").unwrap();
         assert_eq!(t.rows[0][status], "ok");
