@@ -99,15 +99,17 @@ pub struct ActiveSet<const NZ: usize, const NM: usize> {
     /// so a division (several times a multiplication's latency) is not on each
     /// solve's chain of dependent entries.
     ld_inv: [f64; NZ],
-    /// Norms of the simple rows of the least-distance problem, `‖e_iᵀ R⁻¹‖ =
-    /// √(s·H)⁻¹_ii` (`UNBUILT`: column `i` of `(s·H)⁻¹` not built since the setup).
-    rn: [f64; NZ],
+    /// Reciprocal norms of the simple rows of the least-distance problem,
+    /// `1 / ‖e_iᵀ R⁻¹‖ = 1 / √(s·H)⁻¹_ii` (`UNBUILT`: column `i` of `(s·H)⁻¹` not built
+    /// since the setup). Every use of a norm divides by it: stored as the reciprocal,
+    /// the iterations multiply.
+    rn_inv: [f64; NZ],
     /// Per general row `g`: `p_g = (s·H)⁻¹ a_gᵀ / ‖a_g R⁻¹‖`, the change of `z` per
     /// unit of its multiplier (built when first needed after a setup).
     pg: [[f64; NZ]; NM],
-    /// Norms `‖a_g R⁻¹‖` of the general rows (0 marks an all-zero row, which is
-    /// skipped; `UNBUILT` a row not built since the setup).
-    mn: [f64; NM],
+    /// Reciprocal norms `1 / ‖a_g R⁻¹‖` of the general rows (0 marks an all-zero row,
+    /// which is skipped; `UNBUILT` a row not built since the setup).
+    mn_inv: [f64; NM],
     /// The unconstrained minimiser `−H⁻¹ f`.
     zu: [f64; NZ],
     /// Working set: constraint ids (`< NZ` simple bound, `≥ NZ` general row `id − NZ`).
@@ -179,9 +181,9 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             obj_scale: 1.0,
             lc: [[0.0; NZ]; NZ],
             ld_inv: [0.0; NZ],
-            rn: [0.0; NZ],
+            rn_inv: [0.0; NZ],
             pg: [[0.0; NZ]; NM],
-            mn: [0.0; NM],
+            mn_inv: [0.0; NM],
             zu: [0.0; NZ],
             ws: [0; NZ],
             upper: [false; NZ],
@@ -295,7 +297,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     }
 
     /// Builds column `i` of `(s·H)⁻¹` (`Lc y = e_i` from entry `i` on, then `Lcᵀ x = y`)
-    /// and the norm of simple row `i`, `rn[i] = ‖y‖`.
+    /// and the reciprocal norm of simple row `i`, `rn_inv[i] = 1 / ‖y‖`.
     fn build_hinv_column(&mut self, i: usize) {
         let n = self.n;
         let mut y = [0.0; NZ];
@@ -310,7 +312,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             self.lc[j][i] = y[j];
         }
         self.lc[i][i..n].copy_from_slice(&y[i..n]);
-        self.rn[i] = libm::sqrt(ss);
+        self.rn_inv[i] = 1.0 / libm::sqrt(ss);
     }
 
     /// Builds every column of `(s·H)⁻¹` not built yet and mirrors the upper triangle
@@ -330,17 +332,18 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     /// Builds column `i` of `(s·H)⁻¹` unless it was built since the last setup.
     #[inline]
     fn ensure_simple(&mut self, i: usize) {
-        if self.rn[i] == UNBUILT {
+        if self.rn_inv[i] == UNBUILT {
             self.build_hinv_column(i);
         }
     }
 
-    /// Builds general row `g`'s direction `p_g` and norm `mn[g]` (`qp.a` is the `A`
+    /// Builds general row `g`'s direction `p_g` and reciprocal norm `mn_inv[g]` and
+    /// returns the norm (`qp.a` is the `A`
     /// given to the last setup): `‖a R⁻¹‖ = ‖Lc⁻¹ aᵀ‖` by forward substitution from the
     /// row's first nonzero on, then `p_g = Lc⁻ᵀ (Lc⁻¹ aᵀ) / ‖a R⁻¹‖`; with all of
     /// `(s·H)⁻¹` stored, `p` is the sum of its rows over the row's support and
     /// `‖a R⁻¹‖² = a·p`.
-    fn build_row(&mut self, qp: &DenseQp<NZ, NM>, g: usize) {
+    fn build_row(&mut self, qp: &DenseQp<NZ, NM>, g: usize) -> f64 {
         let n = self.n;
         let [lo, glo, ghi, hi] = self.support[g];
         let a = &qp.a[g];
@@ -366,13 +369,14 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         for (x, v) in self.pg[g][..n].iter_mut().zip(&p[..n]) {
             *x = v * inv;
         }
-        self.mn[g] = nrm;
+        self.mn_inv[g] = inv;
+        nrm
     }
 
     /// Builds general row `g` unless it was built since the last setup.
     #[inline]
     fn ensure_row(&mut self, qp: &DenseQp<NZ, NM>, g: usize) {
-        if self.mn[g] == UNBUILT {
+        if self.mn_inv[g] == UNBUILT {
             self.build_row(qp, g);
         }
     }
@@ -384,7 +388,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     fn axpy_direction(&self, c: usize, alpha: f64, x: &mut [f64; NZ]) {
         let n = self.n;
         if c < NZ {
-            let a = alpha / self.rn[c];
+            let a = alpha * self.rn_inv[c];
             if self.phase > LAZY_SOLVES {
                 axpy(a, &self.lc[c][..n], &mut x[..n]);
             } else {
@@ -419,13 +423,14 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         }
     }
 
-    /// `‖a_c R⁻¹‖`, the norm of row `c` (built) in the least-distance problem.
+    /// `1 / ‖a_c R⁻¹‖`, the reciprocal norm of row `c` (built) in the least-distance
+    /// problem.
     #[inline]
-    fn row_norm(&self, c: usize) -> f64 {
+    fn row_norm_inv(&self, c: usize) -> f64 {
         if c < NZ {
-            self.rn[c]
+            self.rn_inv[c]
         } else {
-            self.mn[c - NZ]
+            self.mn_inv[c - NZ]
         }
     }
 
@@ -436,9 +441,9 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     fn rows_dot(&self, qp: &DenseQp<NZ, NM>, a: usize, b: usize) -> f64 {
         let (a, b) = if b < NZ && a >= NZ { (b, a) } else { (a, b) };
         match (a < NZ, b < NZ) {
-            (true, true) => self.lc[a.min(b)][a.max(b)] / (self.rn[a] * self.rn[b]),
-            (true, false) => self.pg[b - NZ][a] / self.rn[a],
-            _ => self.row_value(qp, a, &self.pg[b - NZ]) / self.row_norm(a),
+            (true, true) => self.lc[a.min(b)][a.max(b)] * (self.rn_inv[a] * self.rn_inv[b]),
+            (true, false) => self.pg[b - NZ][a] * self.rn_inv[a],
+            _ => self.row_value(qp, a, &self.pg[b - NZ]) * self.row_norm_inv(a),
         }
     }
 
@@ -447,7 +452,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     /// the unconstrained minimiser `z_u` (the same for `≥`).
     #[inline]
     fn ldp_bound(&self, qp: &DenseQp<NZ, NM>, c: usize, upper: bool) -> f64 {
-        (Self::row_bound(qp, c, upper) - self.row_value(qp, c, &self.zu)) / self.row_norm(c)
+        (Self::row_bound(qp, c, upper) - self.row_value(qp, c, &self.zu)) * self.row_norm_inv(c)
     }
 
     fn set_flag(&mut self, c: usize, on: bool) {
@@ -662,7 +667,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
                 continue;
             }
             self.ensure_simple(i);
-            let viol = excess / self.rn[i];
+            let viol = excess * self.rn_inv[i];
             if viol > worst {
                 worst = viol;
                 pick = Some((i, up));
@@ -671,7 +676,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         // (row, `a_head` of it): a twin row reads its predecessor's.
         let mut head = (usize::MAX, 0.0);
         for g in 0..self.m {
-            if self.mn[g] == 0.0 {
+            if self.mn_inv[g] == 0.0 {
                 continue;
             }
             let shared = if self.twin[g] && head.0 == g - 1 {
@@ -688,10 +693,10 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
                 continue;
             }
             self.ensure_row(qp, g);
-            if self.mn[g] == 0.0 {
+            if self.mn_inv[g] == 0.0 {
                 continue;
             }
-            let viol = excess / self.mn[g];
+            let viol = excess * self.mn_inv[g];
             if viol > worst {
                 worst = viol;
                 pick = Some((g + NZ, up));
@@ -714,7 +719,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         }
         for i in 0..k {
             let c = self.ws[i];
-            let mu = self.lam[i] / self.row_norm(c);
+            let mu = self.lam[i] * self.row_norm_inv(c);
             if c < NZ {
                 q[c] += mu;
             } else {
@@ -726,12 +731,12 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         for i in 0..k {
             let c = self.ws[i];
             let b = Self::row_bound(qp, c, self.upper[i]);
-            let (az, aq, nrm) = (
+            let (az, aq, inv) = (
                 self.row_value(qp, c, &self.z),
                 self.row_value(qp, c, &q),
-                self.row_norm(c),
+                self.row_norm_inv(c),
             );
-            self.fwd[i] = -((b - az) / nrm + aq / nrm) - dot(&self.l[i][..i], &self.fwd[..i]);
+            self.fwd[i] = -((b - az) * inv + aq * inv) - dot(&self.l[i][..i], &self.fwd[..i]);
         }
         self.reuse = 0;
         for i in 0..k {
@@ -756,7 +761,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         let inv = 1.0 / self.obj_scale;
         for i in 0..self.n_active {
             let c = self.ws[i];
-            let y = self.lam[i] / self.row_norm(c) * inv;
+            let y = self.lam[i] * self.row_norm_inv(c) * inv;
             if c < NZ {
                 self.y_s[c] = y;
             } else {
@@ -838,7 +843,7 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
         // entries of `R⁻¹ = Lc⁻ᵀ` are bounded by `|Lc⁻¹| ≤ M(Lc)⁻¹` (M the comparison
         // matrix; Higham, Accuracy and Stability, Thm 8.12): `|(R⁻¹)_ij| ≤ y_j` with
         // `M(Lc) y = 1`, so every row of `R⁻¹` has norm at most `√Y`, `Y = Σ y_j²`.
-        self.rn[..n].fill(UNBUILT);
+        self.rn_inv[..n].fill(UNBUILT);
         self.phase = 0;
         let mut y = [0.0; NZ];
         let mut yy = 0.0;
@@ -897,17 +902,14 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
             }
             let [lo, _, _, hi] = self.support[g];
             if lo == hi {
-                self.mn[g] = 0.0;
+                self.mn_inv[g] = 0.0;
             } else if (bound * bound * yy).is_finite() {
-                self.mn[g] = UNBUILT;
-            } else {
-                self.build_row(qp, g);
-                if !self.mn[g].is_finite() {
-                    return Err(MpcError::NonFiniteData("constraint matrix"));
-                }
+                self.mn_inv[g] = UNBUILT;
+            } else if !self.build_row(qp, g).is_finite() {
+                return Err(MpcError::NonFiniteData("constraint matrix"));
             }
         }
-        self.zero_rows = self.mn[..m].contains(&0.0);
+        self.zero_rows = self.mn_inv[..m].contains(&0.0);
         // Twin rows (see `twin`): the row before, bit for bit, but in the last column.
         for g in 0..m {
             let [lo, _, _, hi] = self.support[g];
@@ -924,7 +926,7 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
             let c = self.scratch_ids[i];
             let up = self.upper[i];
             if c >= NZ {
-                if self.mn[c - NZ] == 0.0 {
+                if self.mn_inv[c - NZ] == 0.0 {
                     continue;
                 }
                 self.ensure_row(qp, c - NZ);
@@ -965,7 +967,7 @@ impl<const NZ: usize, const NM: usize> QpSolver<NZ, NM> for ActiveSet<NZ, NM> {
         // An all-zero row holds only if its bounds take in 0.
         if self.zero_rows {
             for g in 0..m {
-                consistent &= (self.mn[g] != 0.0) | ((qp.bl[g] <= 0.0) & (qp.bu[g] >= 0.0));
+                consistent &= (self.mn_inv[g] != 0.0) | ((qp.bl[g] <= 0.0) & (qp.bu[g] >= 0.0));
             }
         }
         // Start from λ = 0 on the previous working set (or an empty one).
