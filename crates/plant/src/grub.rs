@@ -154,9 +154,9 @@ impl Grub {
 }
 
 impl Plant<4, 2> for Grub {
-    // Inlined into RK4's four stages, so that what does not depend on the state (the
-    // torque constants from per-psi, the inertia) is computed once a step: the Grub's
-    // sweeps run 17 % faster (the same numbers).
+    // Inlined into RK4's four stages: no calls, and the compiler can share between them
+    // what does not depend on the state (the torque constants from per-psi, the
+    // inertia). The Grub's sweeps run 17 % faster (the same numbers).
     #[inline]
     fn derivative(&self, _t: f64, x: &SVector<f64, 4>, u: &SVector<f64, 2>) -> SVector<f64, 4> {
         let j = &self.params.joint;
