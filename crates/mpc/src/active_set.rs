@@ -153,7 +153,7 @@ pub struct ActiveSet<const NZ: usize, const NM: usize> {
     /// column: an output's upper and lower soft bound, one prediction with the
     /// slack's sign apart. Testing the rows then forms that prediction once for both.
     twin: [bool; NM],
-    /// Some general row is all zeros (`mn` 0).
+    /// Some general row is all zeros (`mn_inv` 0).
     zero_rows: bool,
 }
 
@@ -337,12 +337,11 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         }
     }
 
-    /// Builds general row `g`'s direction `p_g` and reciprocal norm `mn_inv[g]` and
-    /// returns the norm (`qp.a` is the `A`
-    /// given to the last setup): `‖a R⁻¹‖ = ‖Lc⁻¹ aᵀ‖` by forward substitution from the
-    /// row's first nonzero on, then `p_g = Lc⁻ᵀ (Lc⁻¹ aᵀ) / ‖a R⁻¹‖`; with all of
-    /// `(s·H)⁻¹` stored, `p` is the sum of its rows over the row's support and
-    /// `‖a R⁻¹‖² = a·p`.
+    /// Builds general row `g`'s direction `p_g` and reciprocal norm `mn_inv[g]`, and
+    /// returns the norm (`qp.a` is the `A` given to the last setup): `‖a R⁻¹‖ =
+    /// ‖Lc⁻¹ aᵀ‖` by forward substitution from the row's first nonzero on, then
+    /// `p_g = Lc⁻ᵀ (Lc⁻¹ aᵀ) / ‖a R⁻¹‖`; with all of `(s·H)⁻¹` stored, `p` is the sum of
+    /// its rows over the row's support and `‖a R⁻¹‖² = a·p`.
     fn build_row(&mut self, qp: &DenseQp<NZ, NM>, g: usize) -> f64 {
         let n = self.n;
         let [lo, glo, ghi, hi] = self.support[g];

@@ -46,6 +46,24 @@ pub struct AntagonisticJoint {
     pub p_max: f64,
 }
 
+/// A joint's chamber torque constants `(K_γ⁺, K_γ⁻)` in N·m/Pa
+/// ([`AntagonisticJoint::chamber_gains`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ChamberGains {
+    /// K_γ⁺, N·m/Pa.
+    pub plus: f64,
+    /// K_γ⁻, N·m/Pa.
+    pub minus: f64,
+}
+
+impl ChamberGains {
+    /// Chamber torque `K_γ⁺ p⁺ − K_γ⁻ p⁻`, N·m, for pressures in Pa.
+    #[inline]
+    pub fn torque(&self, p_plus: f64, p_minus: f64) -> f64 {
+        self.plus * p_plus - self.minus * p_minus
+    }
+}
+
 /// Joint speed over which Coulomb friction reaches 76 % (tanh 1) of its value, rad/s
 /// (assumed: smooth enough that RK4 at 1 kHz stays stable on the lightest link, King
 /// Louie's link 4 with 3 mN·m² of inertia; a fabric joint's friction is soft anyway).
@@ -100,7 +118,16 @@ impl AntagonisticJoint {
 
     /// Chamber torque `K_γ⁺ p⁺ − K_γ⁻ p⁻`, N·m, for pressures in Pa.
     pub fn chamber_torque(&self, p_plus: f64, p_minus: f64) -> f64 {
-        self.gamma_plus() * p_plus - self.gamma_minus() * p_minus
+        self.chamber_gains().torque(p_plus, p_minus)
+    }
+
+    /// The torque constants in N·m/Pa, converted from the per-psi values (a caller
+    /// that evaluates the torque often keeps them rather than dividing each time).
+    pub fn chamber_gains(&self) -> ChamberGains {
+        ChamberGains {
+            plus: self.gamma_plus(),
+            minus: self.gamma_minus(),
+        }
     }
 
     /// Passive torque of the joint's stiffness, damping and friction,

@@ -33,7 +33,7 @@
 //! (REFERENCE.md); chamber range 0–20 psig (paper); joint range ±120° (public).
 
 use crate::dynamics::{Measured, Plant};
-use crate::joint::AntagonisticJoint;
+use crate::joint::{AntagonisticJoint, ChamberGains};
 use crate::linearize::ContinuousAffine;
 use crate::rigid_body::{axis_angle, christoffel, JointFrame, LinkInertia, SerialChain};
 use crate::units::{deg_to_rad, STANDARD_GRAVITY};
@@ -138,9 +138,9 @@ pub struct KingLouie {
     /// truth's forward dynamics and the arm terms then take about a tenth of the
     /// general algorithms' floating-point operations.
     closed_form: Option<YawPlanarChain<JOINTS>>,
-    /// Each joint's chamber torque constants `(K_γ⁺, K_γ⁻)`, N·m/Pa: `params`' per-psi
-    /// values converted once, where the derivative would divide by the psi eight times.
-    gains: [(f64, f64); JOINTS],
+    /// Each joint's chamber torque constants in N·m/Pa: `params`' per-psi values
+    /// converted once, where the derivative would divide by the psi eight times.
+    gains: [ChamberGains; JOINTS],
 }
 
 impl Default for KingLouie {
@@ -205,12 +205,7 @@ impl KingLouie {
             payload: 0.0,
             loaded: params.chain,
             closed_form: YawPlanarChain::from_chain(&params.chain),
-            gains: core::array::from_fn(|i| {
-                (
-                    params.joints[i].gamma_plus(),
-                    params.joints[i].gamma_minus(),
-                )
-            }),
+            gains: core::array::from_fn(|i| params.joints[i].chamber_gains()),
         }
     }
 
@@ -273,10 +268,9 @@ impl KingLouie {
         let [qd, q, pp, pm] = split_state(x);
         let stops = self.stop_torques(&q, &qd);
         SVector::from_fn(|i, _| {
-            // `chamber_torque` with the constants converted once.
-            let (gp, gm) = self.gains[i];
-            let chambers = gp * pp[i] - gm * pm[i];
-            chambers + self.params.joints[i].passive_torque(q[i], qd[i]) + stops[i]
+            self.gains[i].torque(pp[i], pm[i])
+                + self.params.joints[i].passive_torque(q[i], qd[i])
+                + stops[i]
         })
     }
 

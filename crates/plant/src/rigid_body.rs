@@ -467,9 +467,8 @@ pub(crate) fn solve_spd_decoupled<const N: usize, const S: usize>(
     let mut l = [[0.0; N]; N];
     let (mut d, mut d_inv) = ([0.0; N], [0.0; N]);
     for j in 0..N {
-        let first = if j < S { j } else { S };
         let mut dj = m[(j, j)];
-        for k in first..j {
+        for k in j.min(S)..j {
             dj -= l[j][k] * l[j][k] * d[k];
         }
         if dj.is_nan() || dj <= 0.0 {
