@@ -32,8 +32,8 @@ use crate::plot::{Figure, Panel, Series};
 use crate::robots::RunOptions;
 use crate::scenario::{Override, ScenarioError, ScenarioFile};
 use serde::Deserialize;
+use std::borrow::Cow;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::Ordering;
 
 /// A sweep file.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -518,55 +518,28 @@ impl Sweep {
         };
         let jobs = jobs
             .or(self.file.jobs)
-            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-            .max(1);
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
         // Each point is checked here, in order, and handed to the workers as soon as it
         // passes: a check that needs a θ₀ run (MRAC/MPC from another scenario's final
         // θ, run once per process) runs it while the workers run the points before it,
         // instead of holding every point back until it is done.
         let n = self.points.len();
-        let mut outcomes: Vec<Option<Result<crate::Metrics, String>>> = vec![None; n];
-        let (queue, work) = std::sync::mpsc::channel::<(usize, ScenarioFile)>();
-        let work = std::sync::Mutex::new(work);
-        let finished = std::sync::Mutex::new(Vec::new());
-        let done = std::sync::atomic::AtomicUsize::new(0);
-        let count = || progress(done.fetch_add(1, Ordering::Relaxed) + 1, n);
-        std::thread::scope(|scope| {
-            for _ in 0..jobs.min(n.max(1)) {
-                scope.spawn(|| loop {
-                    let next = work.lock().ok().and_then(|w| w.recv().ok());
-                    let Some((i, file)) = next else { break };
-                    let r = crate::robots::run_with_progress(&file, &options, 0, &mut |_| {})
-                        .map(|out| out.metrics)
-                        .map_err(|e| e.to_string());
-                    if let Ok(mut f) = finished.lock() {
-                        f.push((i, r));
-                    }
-                    count();
-                });
-            }
-            for (i, outcome) in outcomes.iter_mut().enumerate() {
-                match self.checked_point(i) {
-                    // A closed queue means every worker is gone; the point is reported.
-                    Ok(file) => {
-                        if queue.send((i, file)).is_err() {
-                            *outcome = Some(Err("the run did not finish".into()));
-                        }
-                    }
-                    Err(e) => {
-                        *outcome = Some(Err(e.to_string()));
-                        count();
-                    }
+        let outputs = crate::robots::run_fed(
+            n,
+            &options,
+            jobs,
+            &|_, _| {},
+            &|done| progress(done, n),
+            |send| {
+                for i in 0..n {
+                    let file = self.checked_point(i).map_err(crate::RunError::Scenario);
+                    send(i, file.map(Cow::Owned));
                 }
-            }
-            drop(queue);
-        });
-        for (i, r) in finished.into_inner().unwrap_or_default() {
-            outcomes[i] = Some(r);
-        }
-        let rows_metrics: Vec<Result<crate::Metrics, String>> = outcomes
+            },
+        );
+        let rows_metrics: Vec<Result<crate::Metrics, String>> = outputs
             .into_iter()
-            .map(|o| o.unwrap_or_else(|| Err("the run did not finish".into())))
+            .map(|r| r.map(|out| out.metrics).map_err(|e| e.to_string()))
             .collect();
         let mut metric_names: Vec<String> = Vec::new();
         for out in rows_metrics.iter().flatten() {

@@ -17,6 +17,7 @@ use crate::engine::Memory;
 use crate::log::LogError;
 pub use crate::metrics::Metrics;
 use crate::scenario::{FieldError, Gain, RobotKind, ScenarioError, ScenarioFile};
+use std::borrow::Cow;
 use std::path::PathBuf;
 
 /// How a scenario runs.
@@ -132,35 +133,73 @@ pub fn run_many(
     jobs: usize,
     progress: &(dyn Fn(usize, f64) + Sync),
 ) -> Vec<Result<RunOutput, RunError>> {
+    run_fed(scenarios.len(), options, jobs, progress, &|_| {}, |send| {
+        for (i, file) in scenarios.iter().enumerate() {
+            send(i, Ok(Cow::Borrowed(file)));
+        }
+    })
+}
+
+/// [`run_many`] over `n` scenarios that `feed` hands to the workers as they are
+/// ready (`send(i, file)`, each index once, in any order), so the workers start while
+/// `feed` still prepares the rest; `send(i, Err(e))` records scenario `i` as failed
+/// without running it. `finished(done)` hears each scenario's end (run or failed),
+/// once, with the count of those ended so far. An index never sent is reported as a
+/// run that did not finish.
+pub fn run_fed<'s>(
+    n: usize,
+    options: &RunOptions,
+    jobs: usize,
+    progress: &(dyn Fn(usize, f64) + Sync),
+    finished: &(dyn Fn(usize) + Sync),
+    feed: impl FnOnce(&mut dyn FnMut(usize, Result<Cow<'s, ScenarioFile>, RunError>)),
+) -> Vec<Result<RunOutput, RunError>> {
     use std::sync::atomic::{AtomicUsize, Ordering};
-    use std::sync::Mutex;
-    let n = scenarios.len();
-    let next = AtomicUsize::new(0);
+    use std::sync::{mpsc, Mutex};
     let done = AtomicUsize::new(0);
     let fractions = Mutex::new(vec![0.0f64; n]);
     let results: Mutex<Vec<Option<Result<RunOutput, RunError>>>> =
         Mutex::new((0..n).map(|_| None).collect());
+    let record = |i: usize, r: Result<RunOutput, RunError>| {
+        if let Ok(mut all) = results.lock() {
+            all[i] = Some(r);
+        }
+        finished(done.fetch_add(1, Ordering::Relaxed) + 1);
+    };
+    let (queue, work) = mpsc::channel::<(usize, Cow<'s, ScenarioFile>)>();
+    let work = Mutex::new(work);
+    // The next scenario (the lock is released before it runs).
+    let next = || work.lock().ok().and_then(|w| w.recv().ok());
+    let mut queue = Some(queue);
     std::thread::scope(|scope| {
+        // Owned in here, so that a `feed` that panics closes the queue on its way out
+        // and the workers end instead of waiting on it.
+        let Some(queue) = queue.take() else { return };
         for _ in 0..jobs.clamp(1, n.max(1)) {
-            scope.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                if i >= n {
-                    break;
-                }
-                let mut report = |f: f64| {
-                    let total = fractions.lock().map_or(0.0, |mut v| {
-                        v[i] = f;
-                        v.iter().sum::<f64>()
-                    });
-                    progress(done.load(Ordering::Relaxed), total / n as f64);
-                };
-                let r = run_with_progress(&scenarios[i], options, 0, &mut report);
-                done.fetch_add(1, Ordering::Relaxed);
-                if let Ok(mut all) = results.lock() {
-                    all[i] = Some(r);
+            scope.spawn(|| {
+                while let Some((i, file)) = next() {
+                    let mut report = |f: f64| {
+                        let total = fractions.lock().map_or(0.0, |mut v| {
+                            v[i] = f;
+                            v.iter().sum::<f64>()
+                        });
+                        progress(done.load(Ordering::Relaxed), total / n as f64);
+                    };
+                    let r = run_with_progress(&file, options, 0, &mut report);
+                    record(i, r);
                 }
             });
         }
+        feed(&mut |i, file| match file {
+            Ok(file) => {
+                // A closed queue means every worker is gone: the run is reported.
+                if queue.send((i, file)).is_err() {
+                    record(i, Err(RunError::Runtime("the run did not finish".into())));
+                }
+            }
+            Err(e) => record(i, Err(e)),
+        });
+        drop(queue);
     });
     results
         .into_inner()
