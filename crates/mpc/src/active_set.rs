@@ -161,12 +161,12 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     /// `core::mem::size_of::<ActiveSet<NZ, NM>>()`, spelled out (checked by a test):
     /// `8·(2·NZ² + NM·NZ + 11·NZ + 2·NM + 1)` bytes of floats (the Cholesky factor
     /// with `(s·H)⁻¹`, the general rows' directions, the working-set factor and the
-    /// vectors), `(2·NZ + 4·NM + 4)` words of indices, the 32-byte settings and
+    /// vectors), `(2·NZ + 4·NM + 4)` words of indices, the 40-byte settings and
     /// `2·NZ + 2·NM + 1` flag bytes, rounded up to 8.
     pub const MEMORY_BYTES: usize = {
         let floats = 2 * NZ * NZ + NM * NZ + 11 * NZ + 2 * NM + 1;
         let words = 2 * NZ + 4 * NM + 4;
-        let settings = 32;
+        let settings = 40;
         let flags = 2 * NZ + 2 * NM + 2;
         let raw = floats * 8 + words * core::mem::size_of::<usize>() + settings + flags;
         raw.div_ceil(8) * 8
@@ -705,12 +705,51 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     }
 
     /// One step of iterative refinement of `(z, λ)` on the final working set, with
-    /// residuals taken in the QP's own variables: `z` loses digits when `f` is large
-    /// next to `H` (a stiff soft-constraint penalty) or `H` is ill-conditioned, and
-    /// this restores them at the cost of about one iteration. Uses the existing
+    /// residuals taken in the QP's own variables: `z = z_u − Σ λ_i p_i` loses digits
+    /// to cancellation when `f` is large next to `H` (a stiff soft-constraint penalty),
+    /// and this restores them at the cost of about one iteration. Uses the existing
     /// factors only.
+    ///
+    /// The active simple bounds are first set exactly, and the step is taken only
+    /// where the cancellation shows: when an active general row misses its KKT
+    /// conditions by more than `refine_tol`, in the measure of
+    /// [`DenseQp::kkt_residuals`] (its primal residual `|b − a·z|` and its
+    /// complementarity residual `|y| |b − a·z|`, relative to `1 + |b|`). Those
+    /// residuals are the step's first part, so the test costs `k` sparse products.
+    /// Where it passes, the step would move the point by its rounding: on the Grub's
+    /// closed-loop QPs the active rows hold to 3e-12 and stationarity to 4e-14
+    /// (relative) before it, and on random QPs up to `κ(H)` = 1e10 with linear terms
+    /// up to 1e7 the KKT residuals with and without the test agree within a factor of
+    /// two or stay under `refine_tol` (tested). (The stationarity residual is that of
+    /// the inverse of `H`, which a step in the same precision hardly improves.)
+    #[inline(never)]
     fn refine(&mut self, qp: &DenseQp<NZ, NM>) {
         let (n, k, s) = (self.n, self.n_active, self.obj_scale);
+        let tol = self.settings.refine_tol;
+        for i in 0..k {
+            let c = self.ws[i];
+            if c < NZ {
+                self.z[c] = Self::row_bound(qp, c, self.upper[i]);
+            }
+        }
+        // The active general rows' residuals `(b − a·z) / ‖row‖` on the active side;
+        // `|b − a·z| = |res| ‖row‖` and the QP's multiplier `|y| = |λ| / (‖row‖ s)`.
+        let mut res = [0.0; NZ];
+        let mut accurate = true;
+        for i in 0..k {
+            let c = self.ws[i];
+            if c < NZ {
+                continue;
+            }
+            let b = Self::row_bound(qp, c, self.upper[i]);
+            let inv = self.row_norm_inv(c);
+            res[i] = (b - self.row_value(qp, c, &self.z)) * inv;
+            let y = (self.lam[i] * inv / s).abs();
+            accurate &= res[i].abs() / inv * y.max(1.0) <= tol * (1.0 + b.abs());
+        }
+        if accurate {
+            return;
+        }
         // r = s(H z + f) + Σ μ a, with μ = λ / ‖row‖; q = (s·H)⁻¹ r.
         let mut q = [0.0; NZ];
         for i in 0..n {
@@ -729,13 +768,8 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         // K δλ = −(b − a·z + a·q) / ‖row‖ on the active side.
         for i in 0..k {
             let c = self.ws[i];
-            let b = Self::row_bound(qp, c, self.upper[i]);
-            let (az, aq, inv) = (
-                self.row_value(qp, c, &self.z),
-                self.row_value(qp, c, &q),
-                self.row_norm_inv(c),
-            );
-            self.fwd[i] = -((b - az) * inv + aq * inv) - dot(&self.l[i][..i], &self.fwd[..i]);
+            let aq = self.row_value(qp, c, &q) * self.row_norm_inv(c);
+            self.fwd[i] = -(res[i] + aq) - dot(&self.l[i][..i], &self.fwd[..i]);
         }
         self.reuse = 0;
         for i in 0..k {
@@ -1180,6 +1214,73 @@ pub(crate) mod tests {
             }
         }
         qp
+    }
+
+    /// The refinement is skipped only where it would not help: on QPs from well to
+    /// badly conditioned (`H = GᵀG + δ I` with `G` of rank `n − 3`, `κ(H)` ≈ 1e2 to
+    /// 1e10) with linear terms from 1 to 1e7 (the stiff penalties the step is for),
+    /// the default's KKT residuals are within twice those of refining every point, or
+    /// under `refine_tol`; where the cancellation costs digits (a stiff `f` on a
+    /// well-conditioned `H`), the default refines and reaches the same accuracy.
+    #[test]
+    fn refinement_is_skipped_only_where_it_would_not_help() {
+        let tol = ActiveSetSettings::default().refine_tol;
+        let always = ActiveSetSettings {
+            refine_tol: 0.0,
+            ..ActiveSetSettings::default()
+        };
+        let (mut compared, mut refined_helped) = (0, 0);
+        for e in 2..=10 {
+            for p in 0..=7 {
+                for seed in 0..12 {
+                    let mut rng = Rng(seed * 1000 + e * 10 + p);
+                    let (n, m) = (12, 10);
+                    let mut qp = random_qp::<12, 10>(&mut rng, n, m);
+                    let mut g = [[0.0; 12]; 12];
+                    for row in g.iter_mut().take(n - 3) {
+                        for x in row.iter_mut().take(n) {
+                            *x = rng.uniform(-1.0, 1.0);
+                        }
+                    }
+                    for i in 0..n {
+                        for j in 0..n {
+                            qp.h[i][j] = (0..n).map(|k| g[k][i] * g[k][j]).sum::<f64>();
+                        }
+                        qp.h[i][i] += 10f64.powi(-(e as i32));
+                        qp.f[i] *= 10f64.powi(p as i32);
+                    }
+                    let residual = |settings: ActiveSetSettings| {
+                        let mut s = ActiveSet::<12, 10>::new(settings);
+                        s.setup(&qp).unwrap();
+                        // Past the lazy solves, on the completed inverse too.
+                        for _ in 0..=LAZY_SOLVES {
+                            s.solve(&qp);
+                        }
+                        let info = s.solve(&qp);
+                        let r = qp.kkt_residuals(
+                            s.solution(),
+                            s.bound_multipliers(),
+                            s.row_multipliers(),
+                        );
+                        info.status.is_optimal().then_some(r.max())
+                    };
+                    let (Some(d), Some(a)) =
+                        (residual(ActiveSetSettings::default()), residual(always))
+                    else {
+                        continue;
+                    };
+                    compared += 1;
+                    assert!(
+                        d <= (2.0 * a).max(tol),
+                        "κ ≈ 1e{e}, f × 1e{p}, seed {seed}: {d:e} against {a:e} refined"
+                    );
+                    refined_helped += (a < 0.5 * d) as usize;
+                }
+            }
+        }
+        assert!(compared > 600, "{compared} optimal pairs");
+        // The skipped steps are not all harmless by accident: refining helps somewhere.
+        assert!(refined_helped > 0);
     }
 
     #[test]

@@ -23,6 +23,13 @@ pub struct ActiveSetSettings {
     pub singular_tol: f64,
     /// Start each solve from the previous solve's working set.
     pub warm_start: bool,
+    /// An optimal point gets one step of iterative refinement unless every active
+    /// row already meets its KKT conditions to this tolerance, in the measure of
+    /// [`crate::DenseQp::kkt_residuals`] (primal and complementarity residuals,
+    /// relative to `1 + |bound|`); active simple bounds are then set exactly. 0
+    /// refines every optimal point.
+    #[cfg_attr(feature = "serde", serde(default = "default_refine_tol"))]
+    pub refine_tol: f64,
 }
 
 impl Default for ActiveSetSettings {
@@ -33,8 +40,18 @@ impl Default for ActiveSetSettings {
             dual_tol: 1e-12,
             singular_tol: 1e-11,
             warm_start: true,
+            refine_tol: default_refine_tol(),
         }
     }
+}
+
+/// `ActiveSetSettings::default().refine_tol`: a hundredth of the 1e-8 the solver's
+/// KKT residuals are held to. On the Grub's closed-loop QPs the unrefined points'
+/// active rows hold to 3e-12 (distance) and their stationarity to 4e-14 (relative),
+/// and 11 of 400 are refined; a stiff penalty or an ill-conditioned `H` shows as
+/// larger residuals and is refined.
+const fn default_refine_tol() -> f64 {
+    1e-10
 }
 
 impl ActiveSetSettings {
@@ -59,6 +76,11 @@ impl ActiveSetSettings {
             if !(v.is_finite() && v > 0.0) {
                 return Err(MpcError::InvalidSetting(name));
             }
+        }
+        if !(self.refine_tol.is_finite() && self.refine_tol >= 0.0) {
+            return Err(MpcError::InvalidSetting(
+                "refine_tol must be finite and ≥ 0",
+            ));
         }
         Ok(())
     }

@@ -7,10 +7,10 @@
 //!
 //! | alias | plant | NX NU NY | N | N_u ≤ | NZ | NM | `Mpc` bytes | of which solver |
 //! |---|---|---|---|---|---|---|---|---|
-//! | [`GrubMpc`] | Grub (paper A), y = q | 4 2 1 | 20 | 10 | 21 | 58 | 39 728 | 22 000 |
-//! | [`AnkleMpc`] | one CARR muscle (paper B Eq 8), y = length | 2 1 1 | 10 | 10 | 11 | 29 | 12 464 | 7 184 |
-//! | [`JointMpc`] | one King Louie joint (Coupling-Torque MPC), y = q_i | 4 2 1 | 10 | 10 | 21 | 38 | 31 208 | 17 640 |
-//! | [`TinyBenchMpc`] | TinyMPC's benchmark size, y = x | 10 4 10 | 10 | 10 | 40 | 0 | 65 768 | 29 920 |
+//! | [`GrubMpc`] | Grub (paper A), y = q | 4 2 1 | 20 | 10 | 21 | 58 | 39 736 | 22 008 |
+//! | [`AnkleMpc`] | one CARR muscle (paper B Eq 8), y = length | 2 1 1 | 10 | 10 | 11 | 29 | 12 472 | 7 192 |
+//! | [`JointMpc`] | one King Louie joint (Coupling-Torque MPC), y = q_i | 4 2 1 | 10 | 10 | 21 | 38 | 31 216 | 17 648 |
+//! | [`TinyBenchMpc`] | TinyMPC's benchmark size, y = x | 10 4 10 | 10 | 10 | 40 | 0 | 65 776 | 29 928 |
 //!
 //! Byte counts are `core::mem::size_of` on 64-bit targets (checked by a test); the
 //! solver column is [`ActiveSet::MEMORY_BYTES`], whose formula also holds on 32-bit
@@ -36,13 +36,13 @@ pub type JointMpc = Mpc<4, 2, 1, 10, 21, 38>;
 pub type TinyBenchMpc = Mpc<10, 4, 10, 10, 40, 0>;
 
 /// `size_of::<GrubMpc>()` on 64-bit targets.
-pub const GRUB_MPC_BYTES: usize = 39_728;
+pub const GRUB_MPC_BYTES: usize = 39_736;
 /// `size_of::<AnkleMpc>()` on 64-bit targets.
-pub const ANKLE_MPC_BYTES: usize = 12_464;
+pub const ANKLE_MPC_BYTES: usize = 12_472;
 /// `size_of::<JointMpc>()` on 64-bit targets.
-pub const JOINT_MPC_BYTES: usize = 31_208;
+pub const JOINT_MPC_BYTES: usize = 31_216;
 /// `size_of::<TinyBenchMpc>()` on 64-bit targets.
-pub const TINY_BENCH_MPC_BYTES: usize = 65_768;
+pub const TINY_BENCH_MPC_BYTES: usize = 65_776;
 
 /// The embedded solver's share of each, from [`ActiveSet::MEMORY_BYTES`].
 pub const SOLVER_BYTES: [(&str, usize); 4] = [
