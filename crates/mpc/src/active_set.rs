@@ -672,19 +672,17 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
                 pick = Some((i, up));
             }
         }
-        // (row, `a_head` of it): a twin row reads its predecessor's.
-        let mut head = (usize::MAX, 0.0);
+        // The last row's `a_head`: a twin row reads its predecessor's (a twin and the
+        // row before it are never all-zero rows, which are skipped).
+        let mut head = 0.0;
         for g in 0..self.m {
-            if self.mn_inv[g] == 0.0 {
+            if self.zero_rows && self.mn_inv[g] == 0.0 {
                 continue;
             }
-            let shared = if self.twin[g] && head.0 == g - 1 {
-                head.1
-            } else {
-                self.a_head(&qp.a, g, &self.z)
-            };
-            head = (g, shared);
-            let az = self.a_dot_from_head(&qp.a, g, &self.z, shared);
+            if !self.twin[g] {
+                head = self.a_head(&qp.a, g, &self.z);
+            }
+            let az = self.a_dot_from_head(&qp.a, g, &self.z, head);
             let Some((excess, up)) = excess(az, qp.bl[g], qp.bu[g]) else {
                 continue;
             };
