@@ -1281,6 +1281,55 @@ pub(crate) mod tests {
         assert!(refined_helped > 0);
     }
 
+    /// An all-zero row is skipped by the row test: with bounds that take in 0 it
+    /// changes nothing (the same solution as the QP without it, also right after a
+    /// twin pair), and with bounds that do not the QP is infeasible.
+    #[test]
+    fn an_all_zero_row_changes_nothing_or_makes_the_qp_infeasible() {
+        let mut optimal = 0;
+        for seed in 0..20 {
+            let mut rng = Rng(100 + seed);
+            let (n, m) = (6, 6);
+            let mut with = random_qp::<6, 7>(&mut rng, n, m);
+            // Rows 0 and 1 a twin pair, then the zero row as row 2.
+            with.a[1] = with.a[0];
+            with.a[1][n - 1] += 1.0;
+            let mut without = with.clone();
+            for r in (2..m).rev() {
+                with.a[r + 1] = with.a[r];
+                with.bl[r + 1] = with.bl[r];
+                with.bu[r + 1] = with.bu[r];
+            }
+            with.m = m + 1;
+            with.a[2] = [0.0; 6];
+            (with.bl[2], with.bu[2]) = (-1.0, 0.5);
+            without.m = m;
+            let solve = |qp: &DenseQp<6, 7>| {
+                let mut s = ActiveSet::<6, 7>::default();
+                s.setup(qp).unwrap();
+                let info = s.solve(qp);
+                (info.status, *s.solution())
+            };
+            let (a, za) = solve(&with);
+            let (b, zb) = solve(&without);
+            assert_eq!(a, b, "seed {seed}");
+            if b != SolveStatus::Optimal {
+                // The pair made the random bounds inconsistent.
+                continue;
+            }
+            optimal += 1;
+            for i in 0..n {
+                assert!(
+                    (za[i] - zb[i]).abs() <= 1e-9 * (1.0 + zb[i].abs()),
+                    "seed {seed}"
+                );
+            }
+            with.bl[2] = 0.1;
+            assert_eq!(solve(&with).0, SolveStatus::Infeasible, "seed {seed}");
+        }
+        assert!(optimal >= 10, "{optimal} feasible QPs");
+    }
+
     #[test]
     fn twin_rows_share_their_prediction_and_change_nothing() {
         // Rows in pairs as soft output bounds come: the same numbers but in the last
