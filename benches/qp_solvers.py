@@ -12,7 +12,8 @@ steps, exported from `softctl.Mpc.qp()` one per step (`½ zᵀHz + gᵀz`, `lb �
   the state, then the warm-started dual active-set solve);
 - DAQP through its C API, as an embedded user runs it (`benches/daqp_harness.c`, built
   against DAQP's C sources from its PyPI sdist, pinned by hash, with DAQP's own
-  compiler flags, and again with `-march=native`): set up once, then per step the new
+  compiler flags, and again with `-march=native`, beside the embedded replay built with
+  `-C target-cpu=native`): set up once, then per step the new
   linear term and bounds, `daqp_update_ldp` and a warm-started `daqp_solve`, timed in C;
   needs a C compiler (`cc`) and the sdist's download;
 - DAQP through its Python API: `daqp.solve(H, f, A, bupper, blower)` per step (which
@@ -166,14 +167,21 @@ def compiled_replays(qps, commands):
     return {name: (moves[name], np.full(len(qps), np.nan), best[name] * 1e-9) for name, _ in commands}
 
 
-def embedded_replay():
-    """The `qp_replay` example, built in release."""
+def embedded_replay(native=False):
+    """The `qp_replay` example, built in release (and again for this machine's CPU, in
+    a target directory of its own)."""
+    import os
     from pathlib import Path
 
     root = Path(__file__).resolve().parent.parent
+    env, target = dict(os.environ), root / "target"
+    if native:
+        env["RUSTFLAGS"] = env.get("RUSTFLAGS", "") + " -C target-cpu=native"
+        target = target / "native"
+        env["CARGO_TARGET_DIR"] = str(target)
     subprocess.run(["cargo", "build", "--quiet", "--release", "-p", "softctl-mpc", "--example", "qp_replay"],
-                   cwd=root, check=True)
-    return root / "target" / "release" / "examples" / "qp_replay"
+                   cwd=root, check=True, env=env)
+    return target / "release" / "examples" / "qp_replay"
 
 
 def run_osqp(qps, eps=None):
@@ -248,7 +256,9 @@ def main():
          embedded_replay),
         ("DAQP 0.11 C API: `daqp_update_ldp` + warm `daqp_solve` per step, defaults, DAQP's flags",
          lambda: daqp_harness(native=False)),
-        ("the same, also `-march=native`", lambda: daqp_harness(native=True)),
+        ("softctl embedded, the solve alone, built with `-C target-cpu=native`",
+         lambda: embedded_replay(native=True)),
+        ("DAQP, the same, also `-march=native`", lambda: daqp_harness(native=True)),
     ]
     commands = []
     for name, build in compiled:
