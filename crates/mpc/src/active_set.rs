@@ -720,6 +720,9 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     /// up to 1e7 the KKT residuals with and without the test agree within a factor of
     /// two or stay under `refine_tol` (tested). (The stationarity residual is that of
     /// the inverse of `H`, which a step in the same precision hardly improves.)
+    ///
+    /// Out of line: it runs once a solve, and inlined into the solve it made the
+    /// firmware images larger (the CARR's past its flash budget).
     #[inline(never)]
     fn refine(&mut self, qp: &DenseQp<NZ, NM>) {
         let (n, k, s) = (self.n, self.n_active, self.obj_scale);
