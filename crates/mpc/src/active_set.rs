@@ -736,7 +736,7 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         // The active general rows' residuals `(b − a·z) / ‖row‖` on the active side;
         // `|b − a·z| = |res| ‖row‖` and the QP's multiplier `|y| = |λ| / (‖row‖ s)`.
         let mut res = [0.0; NZ];
-        let mut accurate = true;
+        let mut accurate = tol > 0.0;
         for i in 0..k {
             let c = self.ws[i];
             if c < NZ {

@@ -23,11 +23,12 @@ pub struct ActiveSetSettings {
     pub singular_tol: f64,
     /// Start each solve from the previous solve's working set.
     pub warm_start: bool,
-    /// An optimal point gets one step of iterative refinement unless every active
-    /// row already meets its KKT conditions to this tolerance, in the measure of
+    /// An optimal point's active simple bounds are set exactly, and it gets one step
+    /// of iterative refinement unless every active general row already meets its KKT
+    /// conditions to this tolerance, in the measure of
     /// [`crate::DenseQp::kkt_residuals`] (primal and complementarity residuals,
-    /// relative to `1 + |bound|`); active simple bounds are then set exactly. 0
-    /// refines every optimal point.
+    /// relative to `1 + |bound|`). 0 refines every optimal point with an active
+    /// constraint.
     #[cfg_attr(feature = "serde", serde(default = "default_refine_tol"))]
     pub refine_tol: f64,
 }
@@ -48,8 +49,9 @@ impl Default for ActiveSetSettings {
 /// `ActiveSetSettings::default().refine_tol`: a hundredth of the 1e-8 the solver's
 /// KKT residuals are held to. On the Grub's closed-loop QPs the unrefined points'
 /// active rows hold to 3e-12 (distance) and their stationarity to 4e-14 (relative),
-/// and 11 of 400 are refined; a stiff penalty or an ill-conditioned `H` shows as
-/// larger residuals and is refined.
+/// and 11 of 400 are refined. A stiff penalty shows as larger residuals and is
+/// refined; what an ill-conditioned `H` costs, a step in the same precision does not
+/// restore (see the solver's test of it).
 const fn default_refine_tol() -> f64 {
     1e-10
 }
