@@ -674,17 +674,9 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
         }
         // The last row's `a_head`: a twin row reads its predecessor's (a twin and the
         // row before it are never all-zero rows, which are skipped).
-        // A row of the working set is not tested; its product is formed only for a
-        // twin after it.
         let mut head = 0.0;
         for g in 0..self.m {
             if self.zero_rows && self.mn_inv[g] == 0.0 {
-                continue;
-            }
-            if self.in_ws_g[g] {
-                if !self.twin[g] && self.twin[g + 1..self.m].first() == Some(&true) {
-                    head = self.a_head(&qp.a, g, &self.z);
-                }
                 continue;
             }
             if !self.twin[g] {
@@ -694,6 +686,9 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             let Some((excess, up)) = excess(az, qp.bl[g], qp.bu[g]) else {
                 continue;
             };
+            if self.in_ws_g[g] {
+                continue;
+            }
             self.ensure_row(qp, g);
             if self.mn_inv[g] == 0.0 {
                 continue;
