@@ -727,14 +727,15 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
     fn refine(&mut self, qp: &DenseQp<NZ, NM>) {
         let (n, k, s) = (self.n, self.n_active, self.obj_scale);
         let tol = self.settings.refine_tol;
+        // The simple bounds first, so that the rows' residuals below see them exact.
         for i in 0..k {
             let c = self.ws[i];
             if c < NZ {
                 self.z[c] = Self::row_bound(qp, c, self.upper[i]);
             }
         }
-        // The active general rows' residuals `(b − a·z) / ‖row‖` on the active side;
-        // `|b − a·z| = |res| ‖row‖` and the QP's multiplier `|y| = |λ| / (‖row‖ s)`.
+        // The active general rows' residuals `(b − a·z) / ‖row‖` on the active side,
+        // tested as `|b − a·z|` against the QP's multiplier `|y| = |λ| / (‖row‖ s)`.
         let mut res = [0.0; NZ];
         let mut accurate = tol > 0.0;
         for i in 0..k {
@@ -744,9 +745,10 @@ impl<const NZ: usize, const NM: usize> ActiveSet<NZ, NM> {
             }
             let b = Self::row_bound(qp, c, self.upper[i]);
             let inv = self.row_norm_inv(c);
-            res[i] = (b - self.row_value(qp, c, &self.z)) * inv;
+            let gap = b - self.row_value(qp, c, &self.z);
+            res[i] = gap * inv;
             let y = (self.lam[i] * inv / s).abs();
-            accurate &= res[i].abs() / inv * y.max(1.0) <= tol * (1.0 + b.abs());
+            accurate &= gap.abs() * y.max(1.0) <= tol * (1.0 + b.abs());
         }
         if accurate {
             return;
@@ -1297,7 +1299,7 @@ pub(crate) mod tests {
             // Rows 0 and 1 a twin pair, then the zero row as row 2.
             with.a[1] = with.a[0];
             with.a[1][n - 1] += 1.0;
-            let mut without = with.clone();
+            let without = with.clone();
             for r in (2..m).rev() {
                 with.a[r + 1] = with.a[r];
                 with.bl[r + 1] = with.bl[r];
@@ -1306,7 +1308,6 @@ pub(crate) mod tests {
             with.m = m + 1;
             with.a[2] = [0.0; 6];
             (with.bl[2], with.bu[2]) = (-1.0, 0.5);
-            without.m = m;
             let solve = |qp: &DenseQp<6, 7>| {
                 let mut s = ActiveSet::<6, 7>::default();
                 s.setup(qp).unwrap();
