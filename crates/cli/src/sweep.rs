@@ -192,9 +192,10 @@ impl Table {
                 parts.join(", ")
             }
         };
-        let mut labels: Vec<String> = Vec::new();
-        for r in &rows {
-            let l = label(r);
+        // Each row's line, named once (a label parses the row's table cells).
+        let row_labels: Vec<String> = rows.iter().map(|r| label(r)).collect();
+        let mut labels: Vec<&String> = Vec::new();
+        for l in &row_labels {
             if !labels.contains(&l) {
                 labels.push(l);
             }
@@ -210,9 +211,10 @@ impl Table {
                         // Mean over the rows (seeds) at each x; a line whose rows lack
                         // the metric (another part's robot) is not drawn in its panel.
                         let mut points: Vec<(f64, f64, usize)> = Vec::new();
-                        for r in rows
+                        for (r, _) in rows
                             .iter()
-                            .filter(|r| label(r) == *l && !r[mc].is_empty() && !r[xc].is_empty())
+                            .zip(&row_labels)
+                            .filter(|(r, rl)| rl == l && !r[mc].is_empty() && !r[xc].is_empty())
                         {
                             let xv: f64 = r[xc].parse().unwrap_or(f64::NAN);
                             let yv: f64 = r[mc].parse().unwrap_or(f64::NAN);

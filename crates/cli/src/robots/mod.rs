@@ -170,11 +170,10 @@ pub fn run_fed<'s>(
     let work = Mutex::new(work);
     // The next scenario (the lock is released before it runs).
     let next = || work.lock().ok().and_then(|w| w.recv().ok());
-    let mut queue = Some(queue);
     std::thread::scope(|scope| {
-        // Owned in here, so that a `feed` that panics closes the queue on its way out
+        // Moved in here, so that a `feed` that panics closes the queue on its way out
         // and the workers end instead of waiting on it.
-        let Some(queue) = queue.take() else { return };
+        let queue = queue;
         for _ in 0..jobs.clamp(1, n.max(1)) {
             scope.spawn(|| {
                 while let Some((i, file)) = next() {
